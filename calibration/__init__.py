@@ -1,0 +1,1 @@
+"""lidarcam.calibration: board detection in images and clouds, extrinsic solve, error report."""

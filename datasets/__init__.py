@@ -1,0 +1,1 @@
+"""lidarcam.datasets: readers for KITTI, capture folders, cone tables; samples; simulator."""

@@ -1,0 +1,1 @@
+"""lidarcam.detectors: ONNX detector runtime and the label-file detector."""

@@ -1,0 +1,1 @@
+"""lidarcam.fusion: LiDAR points into 2-D boxes, distance and position per object."""

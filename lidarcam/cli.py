@@ -1,0 +1,70 @@
+"""The ``lidarcam`` command: one thin dispatcher.
+
+Each subcommand lives beside the library code it calls, in a ``cli`` module of its package
+that defines ``add_<name>(subparsers)``; the handler parses, calls one library function and
+writes its result. Packages are imported only to build the parser (they import nothing
+heavy at module level), so ``lidarcam --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from lidarcam import __version__
+from lidarcam.errors import LidarcamError
+
+log = logging.getLogger("lidarcam")
+
+# (module, function) pairs; each function adds its subcommand(s) to the subparsers.
+SUBCOMMANDS = [
+    ("lidarcam.calibration.cli", "add_calibrate"),
+    ("lidarcam.calibration.cli", "add_intrinsics"),
+    ("lidarcam.datasets.cli", "add_simulate"),
+    ("lidarcam.fusion.cli", "add_fuse"),
+    ("lidarcam.fusion.cli", "add_bench"),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="lidarcam",
+        description="Camera-LiDAR calibration, fusion and range benchmarks from plain files.",
+    )
+    parser.add_argument("--version", action="version", version=f"lidarcam {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module_name, function in SUBCOMMANDS:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:  # a part not built yet
+            if exc.name != module_name:
+                raise
+            continue
+        getattr(module, function, lambda _s: None)(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 1
+    try:
+        return int(args.func(args) or 0)
+    except LidarcamError as exc:
+        print(f"lidarcam {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"lidarcam {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -76,8 +76,9 @@ class KittiCalib:
         Tr = _need(v, path, "Tr_velo_to_cam", 12, "Tr_velo_cam").reshape(3, 4)
         T_imu = np.eye(4)
         if "Tr_imu_to_velo" in v or "Tr_imu_velo" in v:
-            T_imu = np.vstack([_need(v, path, "Tr_imu_to_velo", 12, "Tr_imu_velo")
-                               .reshape(3, 4), [0, 0, 0, 1]])
+            T_imu = np.vstack(
+                [_need(v, path, "Tr_imu_to_velo", 12, "Tr_imu_velo").reshape(3, 4), [0, 0, 0, 1]]
+            )
         return cls(P, R0, np.vstack([Tr, [0, 0, 0, 1]]), T_imu, str(path))
 
     @property
@@ -151,17 +152,24 @@ class KittiLabel:
 def parse_label_line(line: str, source: str = "label", line_no: int = 0) -> KittiLabel:
     parts = line.split()
     if len(parts) not in (LABEL_FIELDS, LABEL_FIELDS + 1):
-        raise DataError(f"{source}:{line_no}: {len(parts)} fields, expected 15 (or 16 with a "
-                        "score)")
+        raise DataError(
+            f"{source}:{line_no}: {len(parts)} fields, expected 15 (or 16 with a score)"
+        )
     try:
         nums = [float(x) for x in parts[1:]]
     except ValueError as exc:
         raise DataError(f"{source}:{line_no}: non-numeric field ({exc})") from None
     return KittiLabel(
-        type=parts[0], truncated=nums[0], occluded=int(nums[1]), alpha=nums[2],
-        box_xyxy=tuple(nums[3:7]), dimensions_hwl=tuple(nums[7:10]),
-        location=tuple(nums[10:13]), rotation_y=nums[13],
-        score=nums[14] if len(nums) > 14 else None)
+        type=parts[0],
+        truncated=nums[0],
+        occluded=int(nums[1]),
+        alpha=nums[2],
+        box_xyxy=tuple(nums[3:7]),
+        dimensions_hwl=tuple(nums[7:10]),
+        location=tuple(nums[10:13]),
+        rotation_y=nums[13],
+        score=nums[14] if len(nums) > 14 else None,
+    )
 
 
 def read_labels(path: str | os.PathLike) -> list[KittiLabel]:
@@ -169,8 +177,11 @@ def read_labels(path: str | os.PathLike) -> list[KittiLabel]:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: label file not found")
-    return [parse_label_line(line, str(path), n)
-            for n, line in enumerate(path.read_text().splitlines(), 1) if line.strip()]
+    return [
+        parse_label_line(line, str(path), n)
+        for n, line in enumerate(path.read_text().splitlines(), 1)
+        if line.strip()
+    ]
 
 
 class KittiObject:
@@ -227,12 +238,14 @@ class KittiRawCalib:
         cam_path, velo_path = day_dir / "calib_cam_to_cam.txt", day_dir / "calib_velo_to_cam.txt"
         cam, velo = _read_key_values(cam_path), _read_key_values(velo_path)
         P = {i: _need(cam, cam_path, f"P_rect_0{i}", 12).reshape(3, 4) for i in range(4)}
-        sizes = {i: tuple(int(s) for s in _need(cam, cam_path, f"S_rect_0{i}", 2))
-                 for i in range(4)}
+        sizes = {
+            i: tuple(int(s) for s in _need(cam, cam_path, f"S_rect_0{i}", 2)) for i in range(4)
+        }
         R = _need(velo, velo_path, "R", 9).reshape(3, 3)
         T = _need(velo, velo_path, "T", 3)
-        return cls(P, _need(cam, cam_path, "R_rect_00", 9).reshape(3, 3), make_transform(R, T),
-                   sizes)
+        return cls(
+            P, _need(cam, cam_path, "R_rect_00", 9).reshape(3, 3), make_transform(R, T), sizes
+        )
 
     @property
     def T_cam0rect_velo(self) -> np.ndarray:

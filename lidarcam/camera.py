@@ -43,8 +43,9 @@ class CameraModel:
         if self.model == "fisheye":
             D = np.pad(D, (0, max(0, 4 - D.size)))[:4]
         elif D.size not in (0, 4, 5, 8, 12, 14):
-            raise ConfigError(f"pinhole distortion needs 4, 5, 8, 12 or 14 coefficients, "
-                              f"got {D.size}")
+            raise ConfigError(
+                f"pinhole distortion needs 4, 5, 8, 12 or 14 coefficients, got {D.size}"
+            )
         if not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
             raise ConfigError(f"camera matrix K is not valid: {K.tolist()}")
         object.__setattr__(self, "K", K)
@@ -56,8 +57,9 @@ class CameraModel:
     # ------------------------------------------------------------------ construction
     @classmethod
     def pinhole(cls, K, width: int, height: int, D=None) -> CameraModel:
-        return cls(np.asarray(K), np.zeros(5) if D is None else np.asarray(D), "pinhole",
-                   width, height)
+        return cls(
+            np.asarray(K), np.zeros(5) if D is None else np.asarray(D), "pinhole", width, height
+        )
 
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> CameraModel:
@@ -106,8 +108,10 @@ class CameraModel:
         elif name in PINHOLE_MODELS:
             model = "pinhole"
         else:
-            raise DataError(f"{source}: unknown distortion_model {name!r}, expected one of "
-                            f"{PINHOLE_MODELS + FISHEYE_MODELS}")
+            raise DataError(
+                f"{source}: unknown distortion_model {name!r}, expected one of "
+                f"{PINHOLE_MODELS + FISHEYE_MODELS}"
+            )
         try:
             return cls(K.reshape(3, 3), np.zeros(0) if D is None else D, model, width, height)
         except ConfigError as exc:
@@ -128,17 +132,28 @@ class CameraModel:
             fs.release()
         if K is None:
             raise DataError(f"{path}: OpenCV YAML has no camera_matrix")
-        return cls.from_dict({"K": K.reshape(-1).tolist(),
-                              "D": [] if D is None else D.reshape(-1).tolist(),
-                              "width": int(width), "height": int(height),
-                              "distortion_model": model}, str(path))
+        return cls.from_dict(
+            {
+                "K": K.reshape(-1).tolist(),
+                "D": [] if D is None else D.reshape(-1).tolist(),
+                "width": int(width),
+                "height": int(height),
+                "distortion_model": model,
+            },
+            str(path),
+        )
 
     def to_dict(self) -> dict:
         """ROS ``camera_info``-style mapping (what ``camera.yaml`` holds)."""
-        return {"width": self.width, "height": self.height,
-                "distortion_model": "fisheye" if self.model == "fisheye" else (
-                    "rational_polynomial" if self.D.size >= 8 else "plumb_bob"),
-                "K": self.K.reshape(-1).tolist(), "D": self.D.tolist()}
+        return {
+            "width": self.width,
+            "height": self.height,
+            "distortion_model": "fisheye"
+            if self.model == "fisheye"
+            else ("rational_polynomial" if self.D.size >= 8 else "plumb_bob"),
+            "K": self.K.reshape(-1).tolist(),
+            "D": self.D.tolist(),
+        }
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -151,8 +166,10 @@ class CameraModel:
         w, h = self.width, self.height
         if w <= 0 or h <= 0 or not self.D.any():
             return np.inf
-        corners = np.array([[0, 0], [w, 0], [0, h], [w, h], [w / 2, 0], [0, h / 2],
-                            [w, h / 2], [w / 2, h]], dtype=np.float64)
+        corners = np.array(
+            [[0, 0], [w, 0], [0, h], [w, h], [w / 2, 0], [0, h / 2], [w, h / 2], [w / 2, h]],
+            dtype=np.float64,
+        )
         rays = self.normalised_from_pixels(corners)
         if self.is_fisheye:
             theta = np.arctan(np.linalg.norm(rays, axis=1))
@@ -213,8 +230,13 @@ class CameraModel:
             return h[:, :2] / h[:, 2:3]
         else:
             out = cv2.undistortPointsIter(
-                pix, self.K, self.D, None, None,
-                (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10))
+                pix,
+                self.K,
+                self.D,
+                None,
+                None,
+                (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10),
+            )
         return out.reshape(-1, 2)
 
     def unproject(self, uv: np.ndarray, depth: np.ndarray | float | None = None) -> np.ndarray:
@@ -239,5 +261,7 @@ class CameraModel:
         """Raise DataError when an image's size does not match these intrinsics."""
         h, w = image.shape[:2]
         if (w, h) != (self.width, self.height):
-            raise DataError(f"{source}: image is {w}x{h} but the camera intrinsics are for "
-                            f"{self.width}x{self.height}")
+            raise DataError(
+                f"{source}: image is {w}x{h} but the camera intrinsics are for "
+                f"{self.width}x{self.height}"
+            )

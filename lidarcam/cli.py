@@ -18,14 +18,17 @@ from lidarcam.errors import LidarcamError
 
 log = logging.getLogger("lidarcam")
 
-# (module, function) pairs; each function adds its subcommand(s) to the subparsers.
+# (group, module, function): each function adds its subcommand to the subparsers of the
+# group ("" = top level, "bench" = `lidarcam bench ...`).
 SUBCOMMANDS = [
-    ("lidarcam.calibration.cli", "add_calibrate"),
-    ("lidarcam.calibration.cli", "add_intrinsics"),
-    ("lidarcam.datasets.cli", "add_simulate"),
-    ("lidarcam.fusion.cli", "add_fuse"),
-    ("lidarcam.fusion.cli", "add_bench"),
+    ("", "lidarcam.calibration.cli", "add_calibrate"),
+    ("", "lidarcam.calibration.cli", "add_intrinsics"),
+    ("", "lidarcam.datasets.cli", "add_simulate"),
+    ("", "lidarcam.fusion.cli", "add_fuse"),
+    ("bench", "lidarcam.fusion.cli", "add_bench_kitti"),
+    ("bench", "lidarcam.fusion.cone_cli", "add_bench_cones"),
 ]
+GROUPS = {"bench": "benchmarks: range error against labels or tape-measured tables"}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,14 +40,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     parser.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module_name, function in SUBCOMMANDS:
+    groups = {"": subparsers}
+    for name, help_text in GROUPS.items():
+        group = subparsers.add_parser(name, help=help_text, description=help_text)
+        groups[name] = group.add_subparsers(dest="bench_command", metavar="BENCHMARK")
+    for group_name, module_name, function in SUBCOMMANDS:
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:  # a part not built yet
             if exc.name != module_name:
                 raise
             continue
-        getattr(module, function, lambda _s: None)(subparsers)
+        getattr(module, function, lambda _s: None)(groups[group_name])
     return parser
 
 

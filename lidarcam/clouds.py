@@ -81,8 +81,10 @@ def read_cloud(
     elif suffix == ".npy":
         xyz, fields = _read_npy(path)
     else:
-        raise DataError(f"{path}: unknown point-cloud suffix {suffix!r}, expected one of "
-                        f"{', '.join(CLOUD_SUFFIXES)}")
+        raise DataError(
+            f"{path}: unknown point-cloud suffix {suffix!r}, expected one of "
+            f"{', '.join(CLOUD_SUFFIXES)}"
+        )
     return _finish(path, xyz, fields, nonfinite)
 
 
@@ -93,8 +95,10 @@ def _finish(path: Path, xyz: np.ndarray, fields: dict, nonfinite: str) -> PointC
     if not finite.all():
         n_bad = int((~finite).sum())
         if nonfinite == "error":
-            raise DataError(f"{path}: {n_bad} of {len(finite)} points have NaN/inf coordinates "
-                            "(pass nonfinite='drop' to discard them)")
+            raise DataError(
+                f"{path}: {n_bad} of {len(finite)} points have NaN/inf coordinates "
+                "(pass nonfinite='drop' to discard them)"
+            )
         if nonfinite != "drop":
             raise ValueError(f"nonfinite must be 'error' or 'drop', got {nonfinite!r}")
         xyz = xyz[finite]
@@ -111,8 +115,10 @@ def _read_bin(path: Path, columns: int, names: tuple[str, ...] | None):
     size = path.stat().st_size
     record = 4 * columns
     if size % record:
-        raise DataError(f"{path}: size {size} bytes is not a multiple of {record} "
-                        f"({columns} float32 values per point)")
+        raise DataError(
+            f"{path}: size {size} bytes is not a multiple of {record} "
+            f"({columns} float32 values per point)"
+        )
     data = np.fromfile(path, dtype="<f4").reshape(-1, columns)
     default = ("intensity", "time") + tuple(f"c{i}" for i in range(5, columns + 1))
     names = names if names is not None else default[: columns - 3]
@@ -135,15 +141,26 @@ def _read_npy(path: Path):
         return xyz, {n: np.asarray(data[n]) for n in names if n not in "xyz"}
     if data.ndim != 2 or data.shape[1] < 3:
         raise DataError(f"{path}: expected an (N, >=3) array, got shape {data.shape}")
-    fields = {("intensity" if i == 3 else f"c{i + 1}"): data[:, i].copy()
-              for i in range(3, data.shape[1])}
+    fields = {
+        ("intensity" if i == 3 else f"c{i + 1}"): data[:, i].copy() for i in range(3, data.shape[1])
+    }
     return data[:, :3].astype(np.float64), fields
 
 
 # ---------------------------------------------------------------- PCD
 
-_PCD_TYPES = {("F", 4): "f4", ("F", 8): "f8", ("U", 1): "u1", ("U", 2): "u2", ("U", 4): "u4",
-              ("U", 8): "u8", ("I", 1): "i1", ("I", 2): "i2", ("I", 4): "i4", ("I", 8): "i8"}
+_PCD_TYPES = {
+    ("F", 4): "f4",
+    ("F", 8): "f8",
+    ("U", 1): "u1",
+    ("U", 2): "u2",
+    ("U", 4): "u4",
+    ("U", 8): "u8",
+    ("I", 1): "i1",
+    ("I", 2): "i2",
+    ("I", 4): "i4",
+    ("I", 8): "i8",
+}
 
 
 def _read_pcd(path: Path):
@@ -167,8 +184,11 @@ def _read_pcd(path: Path):
         sizes = [int(s) for s in header["SIZE"]]
         types = header["TYPE"]
         counts = [int(c) for c in header.get("COUNT", ["1"] * len(names))]
-        n_points = int(header["POINTS"][0]) if "POINTS" in header else (
-            int(header["WIDTH"][0]) * int(header["HEIGHT"][0]))
+        n_points = (
+            int(header["POINTS"][0])
+            if "POINTS" in header
+            else (int(header["WIDTH"][0]) * int(header["HEIGHT"][0]))
+        )
         kind = header["DATA"][0].lower()
     except (KeyError, ValueError, IndexError) as exc:
         raise DataError(f"{path}: malformed PCD header ({exc!r})") from exc
@@ -192,8 +212,9 @@ def _read_pcd(path: Path):
         dtype = np.dtype([(f"f{i}", dt) for i, (_, dt) in enumerate(columns)])
         need = dtype.itemsize * n_points
         if len(body) < need:
-            raise DataError(f"{path}: binary PCD body has {len(body)} bytes, "
-                            f"header promises {need}")
+            raise DataError(
+                f"{path}: binary PCD body has {len(body)} bytes, header promises {need}"
+            )
         rec = np.frombuffer(body[:need], dtype=dtype)
         arrays = [rec[f"f{i}"].copy() for i in range(len(columns))]
     elif kind == "binary_compressed":
@@ -209,14 +230,18 @@ def _pcd_ascii(path: Path, body: bytes, columns, n_points: int):
     text = body.decode("ascii", errors="replace").split()
     n_cols = len(columns)
     if len(text) < n_points * n_cols:
-        raise DataError(f"{path}: ascii PCD has {len(text)} values, header promises "
-                        f"{n_points} points x {n_cols} fields")
+        raise DataError(
+            f"{path}: ascii PCD has {len(text)} values, header promises "
+            f"{n_points} points x {n_cols} fields"
+        )
     try:
         table = np.array(text[: n_points * n_cols], dtype=np.float64).reshape(n_points, n_cols)
     except ValueError as exc:
         raise DataError(f"{path}: non-numeric value in ascii PCD body ({exc})") from exc
-    return [table[:, i].astype(dt) if dt.kind != "f" else table[:, i].astype(dt)
-            for i, (_, dt) in enumerate(columns)]
+    return [
+        table[:, i].astype(dt) if dt.kind != "f" else table[:, i].astype(dt)
+        for i, (_, dt) in enumerate(columns)
+    ]
 
 
 def _pcd_compressed(path: Path, body: bytes, columns, n_points: int):
@@ -284,12 +309,18 @@ def write_pcd(path: str | os.PathLike, cloud: PointCloud, data: str = "binary") 
     from lidarcam.io import atomic_path
 
     names = ["x", "y", "z", *cloud.fields]
-    arrays = [cloud.xyz[:, 0].astype("<f4"), cloud.xyz[:, 1].astype("<f4"),
-              cloud.xyz[:, 2].astype("<f4")]
+    arrays = [
+        cloud.xyz[:, 0].astype("<f4"),
+        cloud.xyz[:, 1].astype("<f4"),
+        cloud.xyz[:, 2].astype("<f4"),
+    ]
     for name in cloud.fields:
         arr = np.asarray(cloud.fields[name])
-        arrays.append(arr.astype(arr.dtype.newbyteorder("<")) if arr.dtype.kind in "uif"
-                      else arr.astype("<f4"))
+        arrays.append(
+            arr.astype(arr.dtype.newbyteorder("<"))
+            if arr.dtype.kind in "uif"
+            else arr.astype("<f4")
+        )
     type_of = {"f": "F", "u": "U", "i": "I"}
     n = len(cloud)
     header = (
@@ -333,10 +364,24 @@ def write_bin(path: str | os.PathLike, cloud: PointCloud, extra: tuple[str, ...]
 
 # ---------------------------------------------------------------- PLY
 
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2",
-              "int16": "i2", "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4",
-              "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8",
-              "float64": "f8"}
+_PLY_TYPES = {
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
 
 
 def _read_ply(path: Path):
@@ -380,8 +425,9 @@ def _read_ply(path: Path):
         except ValueError as exc:
             raise DataError(f"{path}: malformed ascii PLY vertex rows ({exc})") from exc
         if table.shape != (n_vertex, len(props)):
-            raise DataError(f"{path}: ascii PLY has {table.shape[0]} vertex rows, "
-                            f"header promises {n_vertex}")
+            raise DataError(
+                f"{path}: ascii PLY has {table.shape[0]} vertex rows, header promises {n_vertex}"
+            )
         cols = {n: table[:, i].astype(dt) for i, (n, dt) in enumerate(props)}
     elif fmt in ("binary_little_endian", "binary_big_endian"):
         order = "<" if fmt == "binary_little_endian" else ">"

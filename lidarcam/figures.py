@@ -27,8 +27,13 @@ def depth_colours(depth_m: np.ndarray, max_depth_m: float | None = None) -> np.n
     return cv2.applyColorMap(scaled.reshape(-1, 1), cv2.COLORMAP_JET).reshape(-1, 3)
 
 
-def draw_points(image_bgr: np.ndarray, uv: np.ndarray, depth_m: np.ndarray, radius: int = 2,
-                max_depth_m: float | None = None) -> np.ndarray:
+def draw_points(
+    image_bgr: np.ndarray,
+    uv: np.ndarray,
+    depth_m: np.ndarray,
+    radius: int = 2,
+    max_depth_m: float | None = None,
+) -> np.ndarray:
     """A copy of the image with the points drawn as dots coloured by depth."""
     import cv2
 
@@ -36,18 +41,28 @@ def draw_points(image_bgr: np.ndarray, uv: np.ndarray, depth_m: np.ndarray, radi
     colours = depth_colours(depth_m, max_depth_m)
     order = np.argsort(-np.asarray(depth_m))  # far first, near drawn on top
     for i in order:
-        cv2.circle(out, (int(round(uv[i, 0])), int(round(uv[i, 1]))), radius,
-                   tuple(int(c) for c in colours[i]), -1, lineType=cv2.LINE_AA)
+        cv2.circle(
+            out,
+            (int(round(uv[i, 0])), int(round(uv[i, 1]))),
+            radius,
+            tuple(int(c) for c in colours[i]),
+            -1,
+            lineType=cv2.LINE_AA,
+        )
     return out
 
 
-def draw_label(image: np.ndarray, text: str, org: tuple[int, int],
-               colour: tuple[int, int, int] = (255, 255, 255), scale: float = 0.5) -> None:
+def draw_label(
+    image: np.ndarray,
+    text: str,
+    org: tuple[int, int],
+    colour: tuple[int, int, int] = (255, 255, 255),
+    scale: float = 0.5,
+) -> None:
     """Text with a dark box behind it, in place."""
     import cv2
 
     (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
     x, y = int(org[0]), int(max(org[1], h + 2))
     cv2.rectangle(image, (x, y - h - 2), (x + w + 2, y + base), (0, 0, 0), -1)
-    cv2.putText(image, text, (x + 1, y), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1,
-                cv2.LINE_AA)
+    cv2.putText(image, text, (x + 1, y), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)

@@ -18,8 +18,10 @@ def as_points(points: np.ndarray, name: str = "points", min_cols: int = 3) -> np
     if arr.ndim != 2 or arr.shape[1] < min_cols:
         raise DataError(f"{name}: expected an (N, {min_cols}) array, got shape {arr.shape}")
     if not np.isfinite(arr[:, :3]).all():
-        raise DataError(f"{name}: {int((~np.isfinite(arr[:, :3])).any(axis=1).sum())} points "
-                        "have NaN/inf coordinates")
+        raise DataError(
+            f"{name}: {int((~np.isfinite(arr[:, :3])).any(axis=1).sum())} points "
+            "have NaN/inf coordinates"
+        )
     return arr
 
 
@@ -32,8 +34,9 @@ def check_rotation(R: np.ndarray, name: str = "rotation", tol: float = 1e-6) -> 
         raise DataError(f"{name}: rotation has NaN/inf entries")
     err = np.abs(R @ R.T - np.eye(3)).max()
     if err > tol or np.linalg.det(R) < 0:
-        raise DataError(f"{name}: not a rotation (|R R^T - I| = {err:.2e}, "
-                        f"det = {np.linalg.det(R):.4f})")
+        raise DataError(
+            f"{name}: not a rotation (|R R^T - I| = {err:.2e}, det = {np.linalg.det(R):.4f})"
+        )
     return R
 
 
@@ -105,5 +108,7 @@ def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
 
 def transform_difference(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
     """(translation difference in metres, rotation difference in degrees) of two transforms."""
-    return (float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3])),
-            rotation_angle_deg(T_a[:3, :3], T_b[:3, :3]))
+    return (
+        float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3])),
+        rotation_angle_deg(T_a[:3, :3], T_b[:3, :3]),
+    )

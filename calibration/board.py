@@ -1,0 +1,107 @@
+"""The calibration target: a checkerboard printed on a rectangular backing board.
+
+Board frame (used by every part of calibration and by the simulator): origin at the centre
+of the checkerboard *pattern*, x along the board's width (the ``inner_corners[0]`` direction),
+y along its height, z = x cross y (into the board, away from a camera that sees the pattern
+from the front). Inner corner (i, j) sits at
+``((i - (nx - 1) / 2) * s, (j - (ny - 1) / 2) * s, 0)``, i fastest, as OpenCV orders them.
+The backing board's centre is at ``-pattern_offset_m`` (pattern centre minus board centre).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lidarcam.errors import ConfigError, DataError
+
+
+@dataclass(frozen=True)
+class Board:
+    """Checkerboard settings from ``board.yaml``.
+
+    Attributes:
+        inner_corners: (nx, ny) inner corners along the board's width and height.
+        square_size_m: side of one square (metres).
+        board_size_m: (width, height) of the physical backing board the LiDAR sees (metres).
+        pattern_offset_m: pattern centre minus board centre along (width, height), metres.
+    """
+
+    inner_corners: tuple[int, int]
+    square_size_m: float
+    board_size_m: tuple[float, float]
+    pattern_offset_m: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self):
+        nx, ny = self.inner_corners
+        if nx < 2 or ny < 2:
+            raise ConfigError(f"board: inner_corners must be >= 2 each, got {self.inner_corners}")
+        if self.square_size_m <= 0 or min(self.board_size_m) <= 0:
+            raise ConfigError("board: square_size_m and board_size_m must be positive")
+        pattern_w, pattern_h = (nx + 1) * self.square_size_m, (ny + 1) * self.square_size_m
+        if pattern_w > self.board_size_m[0] + 1e-6 or pattern_h > self.board_size_m[1] + 1e-6:
+            raise ConfigError(
+                f"board: the pattern ({pattern_w:.3f} x {pattern_h:.3f} m) does not fit on the "
+                f"board ({self.board_size_m[0]:.3f} x {self.board_size_m[1]:.3f} m); are "
+                "inner_corners given as (width, height)?"
+            )
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike) -> Board:
+        from lidarcam.io import read_yaml
+
+        path = Path(path)
+        data = read_yaml(path)
+        if not isinstance(data, dict):
+            raise DataError(
+                f"{path}: expected a mapping with inner_corners, square_size_m, board_size_m"
+            )
+        try:
+            return cls.from_dict(data)
+        except (KeyError, TypeError, ValueError, ConfigError) as exc:
+            raise ConfigError(f"{path}: {exc}") from exc
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Board:
+        missing = [k for k in ("inner_corners", "square_size_m", "board_size_m") if k not in data]
+        if missing:
+            raise ConfigError(f"missing keys {missing}")
+        nx, ny = (int(v) for v in data["inner_corners"])
+        bw, bh = (float(v) for v in data["board_size_m"])
+        ox, oy = (float(v) for v in data.get("pattern_offset_m", (0.0, 0.0)))
+        return cls((nx, ny), float(data["square_size_m"]), (bw, bh), (ox, oy))
+
+    def to_dict(self) -> dict:
+        return {
+            "inner_corners": list(self.inner_corners),
+            "square_size_m": self.square_size_m,
+            "board_size_m": list(self.board_size_m),
+            "pattern_offset_m": list(self.pattern_offset_m),
+        }
+
+    def inner_corner_points(self) -> np.ndarray:
+        """(nx*ny, 3) float64 inner corners in the board frame, OpenCV order (x fastest)."""
+        nx, ny = self.inner_corners
+        s = self.square_size_m
+        i, j = np.meshgrid(np.arange(nx), np.arange(ny))
+        return np.stack(
+            [(i.ravel() - (nx - 1) / 2) * s, (j.ravel() - (ny - 1) / 2) * s, np.zeros(nx * ny)],
+            axis=1,
+        )
+
+    @property
+    def board_center(self) -> np.ndarray:
+        """(3,) centre of the backing board in the board frame."""
+        return np.array([-self.pattern_offset_m[0], -self.pattern_offset_m[1], 0.0])
+
+    def outer_corner_points(self) -> np.ndarray:
+        """(4, 3) corners of the backing board in the board frame: (-x,-y), (+x,-y), (+x,+y),
+        (-x,+y) about its centre (counter-clockwise seen from +z)."""
+        w, h = self.board_size_m
+        c = self.board_center
+        return c + np.array(
+            [[-w / 2, -h / 2, 0], [w / 2, -h / 2, 0], [w / 2, h / 2, 0], [-w / 2, h / 2, 0]]
+        )

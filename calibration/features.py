@@ -1,0 +1,72 @@
+"""What each sensor measures of the board in one capture: the interface between the image
+side (``image_board``), the LiDAR side (``lidar_board``) and the solver (``extrinsic``).
+
+Normals point from the board towards the sensor that saw it (the camera, resp. the LiDAR).
+Outer corners follow :meth:`Board.outer_corner_points` order for the camera; for the LiDAR
+their order is only geometric (the solver matches them), see ``LidarBoard.corners_lidar``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class ImageBoard:
+    """The board as the camera sees it (camera frame, metres).
+
+    Attributes:
+        corners_px: (nx*ny, 2) float64 sub-pixel inner corners (OpenCV order).
+        T_cam_board: (4, 4) board frame -> camera frame (from PnP).
+        normal_cam: (3,) unit normal of the board plane, pointing towards the camera.
+        center_cam: (3,) centre of the backing board.
+        corners_cam: (4, 3) the 4 outer corners of the backing board.
+        reprojection_rms_px: RMS PnP residual of the inner corners.
+        sharpness: a blur measure (variance of the Laplacian inside the board), for reports.
+    """
+
+    corners_px: np.ndarray
+    T_cam_board: np.ndarray
+    normal_cam: np.ndarray
+    center_cam: np.ndarray
+    corners_cam: np.ndarray
+    reprojection_rms_px: float
+    sharpness: float = float("nan")
+
+    @property
+    def plane_offset_m(self) -> float:
+        """d in n . p = d for the board plane (n = normal_cam), camera frame."""
+        return float(self.normal_cam @ self.center_cam)
+
+
+@dataclass
+class LidarBoard:
+    """The board as the LiDAR sees it (LiDAR frame, metres).
+
+    Attributes:
+        points: (K, 3) float64 the points found on the board.
+        normal_lidar: (3,) unit plane normal, pointing towards the LiDAR origin.
+        center_lidar: (3,) centre of the fitted board rectangle.
+        corners_lidar: (4, 3) corners of the fitted rectangle, counter-clockwise seen from
+            the sensor; which physical corner comes first is not known.
+        edge_points: (E, 3) scan-line end points on the board's left/right edges.
+        n_rings: number of scan lines (rings) that cross the board.
+        fit_rms_m: RMS point-to-plane distance of ``points``.
+        size_m: (width, height) of the fitted rectangle (metres), for the board-size check.
+    """
+
+    points: np.ndarray
+    normal_lidar: np.ndarray
+    center_lidar: np.ndarray
+    corners_lidar: np.ndarray
+    edge_points: np.ndarray
+    n_rings: int
+    fit_rms_m: float
+    size_m: tuple[float, float] = (float("nan"), float("nan"))
+    indices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    @property
+    def plane_offset_m(self) -> float:
+        return float(self.normal_lidar @ self.center_lidar)

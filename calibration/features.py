@@ -70,3 +70,15 @@ class LidarBoard:
     @property
     def plane_offset_m(self) -> float:
         return float(self.normal_lidar @ self.center_lidar)
+
+
+class CaptureRejected(Exception):
+    """One capture cannot be used; ``reason`` is the short text the report shows.
+
+    Raised by the image and LiDAR board detectors; the pipeline catches it per capture, so a
+    bad capture is listed with its reason and never stops the batch.
+    """
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason

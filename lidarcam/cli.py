@@ -22,7 +22,7 @@ log = logging.getLogger("lidarcam")
 # group ("" = top level, "bench" = `lidarcam bench ...`).
 SUBCOMMANDS = [
     ("", "lidarcam.calibration.cli", "add_calibrate"),
-    ("", "lidarcam.calibration.cli", "add_intrinsics"),
+    ("", "lidarcam.calibration.intrinsics_cli", "add_intrinsics"),
     ("", "lidarcam.datasets.cli", "add_simulate"),
     ("", "lidarcam.fusion.cli", "add_fuse"),
     ("bench", "lidarcam.fusion.cli", "add_bench_kitti"),

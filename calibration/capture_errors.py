@@ -1,0 +1,123 @@
+"""Per-capture calibration errors as MATLAB's Lidar Camera Calibrator defines them, and the
+same errors on captures left out of the fit (leave-one-out).
+
+For one capture and an extrinsic ``T_cam_lidar``:
+
+- translation error (m): distance between the centroid of the LiDAR board corners moved into
+  the camera frame and the centroid of the camera's board corners (from PnP);
+- rotation error (deg): angle between the two board normals (both towards the sensors), the
+  LiDAR one rotated into the camera frame;
+- reprojection error (px): mean over the 4 corners of the pixel distance between the
+  projected LiDAR corners and the projected camera corners.
+
+The LiDAR's corner order is only geometric, so corners are matched to the camera's by the
+cyclic order (either direction) that brings them closest.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lidarcam.camera import CameraModel
+from lidarcam.geometry import transform_points
+
+from .features import ImageBoard, LidarBoard
+
+log = logging.getLogger(__name__)
+
+# the 8 orderings of a quadrilateral's corners that keep their cyclic order (4 starts x 2 ways)
+CORNER_ORDERS = np.array(
+    [np.roll(np.arange(4), -k) for k in range(4)]
+    + [np.roll(np.arange(4)[::-1], -k) for k in range(4)]
+)
+
+
+@dataclass(frozen=True)
+class CaptureError:
+    """MATLAB-style errors of one capture (NaN when not computable, e.g. behind the camera)."""
+
+    translation_error_m: float
+    rotation_error_deg: float
+    reprojection_error_px: float
+    plane_rms_m: float  # RMS distance of the LiDAR board points to the image's board plane
+
+
+def match_corners(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:
+    """Reorder ``corners_a`` (4, 3) to best match ``corners_b`` (4, 3) in the same frame,
+    keeping their cyclic order. Returns the reordered (4, 3) copy."""
+    dists = [np.linalg.norm(corners_a[o] - corners_b, axis=1).sum() for o in CORNER_ORDERS]
+    return corners_a[CORNER_ORDERS[int(np.argmin(dists))]]
+
+
+def capture_error(
+    T_cam_lidar: np.ndarray, image: ImageBoard, lidar: LidarBoard, camera: CameraModel
+) -> CaptureError:
+    """The MATLAB errors of one capture under ``T_cam_lidar`` (4, 4)."""
+    corners_l_cam = transform_points(T_cam_lidar, lidar.corners_lidar)
+    corners_l_cam = match_corners(corners_l_cam, image.corners_cam)
+    translation = float(np.linalg.norm(corners_l_cam.mean(0) - image.corners_cam.mean(0)))
+    n_l = T_cam_lidar[:3, :3] @ lidar.normal_lidar
+    cos = float(np.clip(n_l @ image.normal_cam, -1.0, 1.0))
+    rotation = float(np.degrees(np.arccos(cos)))
+    uv_l, ok_l = camera.project(corners_l_cam)
+    uv_c, ok_c = camera.project(image.corners_cam)
+    ok = ok_l & ok_c
+    reproj = float(np.linalg.norm(uv_l - uv_c, axis=1)[ok].mean()) if ok.all() else float("nan")
+    pts_cam = transform_points(T_cam_lidar, lidar.points) if len(lidar.points) else corners_l_cam
+    plane = pts_cam @ image.normal_cam - image.plane_offset_m
+    return CaptureError(translation, rotation, reproj, float(np.sqrt(np.mean(plane**2))))
+
+
+def capture_errors(
+    T_cam_lidar: np.ndarray,
+    images: Sequence[ImageBoard],
+    lidars: Sequence[LidarBoard],
+    camera: CameraModel,
+) -> list[CaptureError]:
+    return [capture_error(T_cam_lidar, i, li, camera) for i, li in zip(images, lidars)]
+
+
+def mean_errors(errors: Sequence[CaptureError]) -> dict[str, float | None]:
+    """Means over captures of each error (NaNs skipped; None when there is none)."""
+    out: dict[str, float | None] = {}
+    for key in ("translation_error_m", "rotation_error_deg", "reprojection_error_px"):
+        vals = np.array([getattr(e, key) for e in errors], dtype=np.float64)
+        vals = vals[np.isfinite(vals)]
+        out[key] = float(vals.mean()) if vals.size else None
+    return out
+
+
+def leave_one_out(
+    captures: Sequence,
+    used: Sequence[int],
+    T_cam_lidar: np.ndarray,
+    camera: CameraModel,
+    board,
+    settings=None,
+) -> dict[int, CaptureError]:
+    """Errors of each used capture under an extrinsic fitted without it.
+
+    Each refit starts from the full solution ``T_cam_lidar`` (cheap: a few iterations) and
+    keeps the full fit's residual weights.
+
+    Args:
+        captures: the ``extrinsic.CaptureFeatures`` of every capture.
+        used: indices (into ``captures``) of the captures the full fit used.
+    Returns:
+        {capture index: CaptureError under the leave-one-out extrinsic}.
+    """
+    from .extrinsic import SolverSettings, refine_extrinsic
+
+    settings = settings or SolverSettings()
+    out: dict[int, CaptureError] = {}
+    if len(used) < 4:  # leaving one out would leave fewer than 3 boards
+        return out
+    for i in used:
+        rest = [captures[j] for j in used if j != i]
+        T_loo, _ = refine_extrinsic(rest, T_cam_lidar, camera, board, settings, quick=True)
+        out[i] = capture_error(T_loo, captures[i].image, captures[i].lidar, camera)
+    return out

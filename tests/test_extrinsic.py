@@ -1,0 +1,211 @@
+"""Extrinsic solver on synthetic board features built from known geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from lidarcam.calibration.board import Board
+from lidarcam.calibration.capture_errors import capture_error, leave_one_out, match_corners
+from lidarcam.calibration.extrinsic import (
+    CaptureFeatures,
+    SolverSettings,
+    diversity_warning,
+    initial_estimate,
+    solve_extrinsic,
+    solve_planes_reference,
+)
+from lidarcam.calibration.features import ImageBoard, LidarBoard
+
+from lidarcam.camera import CameraModel
+from lidarcam.errors import CalibrationError, ConfigError
+from lidarcam.geometry import (
+    invert_transform,
+    make_transform,
+    rotation_from_rpy,
+    transform_difference,
+    transform_points,
+)
+
+BOARD = Board((5, 7), 0.095, (0.61, 0.85), (0.002, 0.0))
+CAMERA = CameraModel.pinhole([[1000, 0, 960], [0, 1000, 600], [0, 0, 1]], 1920, 1200)
+# camera frame (z forward) from a LiDAR frame (x forward, z up), 10 cm offset, small tilt
+T_TRUE = make_transform(
+    np.array([[0, -1, 0], [0, 0, -1], [1, 0, 0]]) @ rotation_from_rpy(0.01, -0.02, 0.015),
+    [0.05, -0.12, -0.08],
+)
+
+
+def board_pose(rng, tilt_deg: float = 30.0, parallel: bool = False) -> np.ndarray:
+    """T_cam_board: board 2-4 m in front of the camera, facing it, tilted randomly."""
+    tilt = np.radians(tilt_deg)
+    roll, pitch, yaw = (0.0, 0.0, 0.0) if parallel else rng.uniform(-tilt, tilt, 3)
+    # board z points away from the camera: board frame = camera frame rotated by rpy
+    R = rotation_from_rpy(roll, pitch, yaw)
+    t = np.array([rng.uniform(-0.6, 0.6), rng.uniform(-0.3, 0.3), rng.uniform(2.0, 4.0)])
+    if parallel:
+        t[2] = 3.0 + rng.uniform(-0.5, 0.5)
+    return make_transform(R, t)
+
+
+def make_capture(rng, T_cam_board, T_cam_lidar=T_TRUE, noise_m=0.0, n_rings=8, cid="c"):
+    """ImageBoard and LidarBoard of one board pose, with range-like noise on the points."""
+    outer = BOARD.outer_corner_points()
+    corners_cam = transform_points(T_cam_board, outer)
+    normal_cam = -T_cam_board[:3, 2]
+    center_cam = transform_points(T_cam_board, BOARD.board_center[None])[0]
+    uv, _ = CAMERA.project(transform_points(T_cam_board, BOARD.inner_corner_points()))
+    image = ImageBoard(uv, T_cam_board, normal_cam, center_cam, corners_cam, 0.2)
+    T_lidar_board = invert_transform(T_cam_lidar) @ T_cam_board
+    w, h = BOARD.board_size_m
+    c = BOARD.board_center
+    ys = np.linspace(-h / 2 + 0.03, h / 2 - 0.03, n_rings)
+    grid = []
+    edges = []
+    for y in ys:
+        xs = np.linspace(-w / 2, w / 2, 40)
+        grid += [[c[0] + x, c[1] + y, 0.0] for x in xs[1:-1]]
+        edges += [[c[0] + xs[0], c[1] + y, 0.0], [c[0] + xs[-1], c[1] + y, 0.0]]
+    pts = transform_points(T_lidar_board, np.array(grid + edges))
+    if noise_m:
+        rays = pts / np.linalg.norm(pts, axis=1, keepdims=True)
+        pts = pts + rays * rng.normal(0, noise_m, (len(pts), 1))
+    edge_pts = pts[len(grid) :]
+    board_pts = pts
+    R_lb = T_lidar_board[:3, :3]
+    normal_l = -R_lb[:, 2]
+    corners_l = transform_points(T_lidar_board, outer)
+    if noise_m:
+        corners_l = corners_l + rng.normal(0, noise_m, (4, 3))
+        # a plane fit on noisy points: re-fit the normal
+        centred = board_pts - board_pts.mean(0)
+        n = np.linalg.svd(centred)[2][-1]
+        normal_l = n if n @ -board_pts.mean(0) > 0 else -n
+    lidar = LidarBoard(
+        board_pts,
+        normal_l,
+        transform_points(T_lidar_board, c[None])[0],
+        corners_l[[2, 3, 0, 1]],  # some other cyclic start: the solver must match
+        edge_pts,
+        n_rings,
+        noise_m,
+    )
+    return CaptureFeatures(cid, image, lidar)
+
+
+def make_captures(n, seed=0, noise_m=0.0, **kw):
+    rng = np.random.default_rng(seed)
+    return [
+        make_capture(rng, board_pose(rng, **kw), noise_m=noise_m, cid=f"pose{i + 1}")
+        for i in range(n)
+    ]
+
+
+def test_match_corners_finds_cyclic_order():
+    a = np.arange(12.0).reshape(4, 3) ** 1.5
+    for order in ([1, 2, 3, 0], [3, 2, 1, 0], [2, 1, 0, 3]):
+        assert np.allclose(match_corners(a[order], a), a)
+
+
+def test_initial_estimate_exact_without_noise():
+    caps = make_captures(5)
+    dt, dr = transform_difference(initial_estimate(caps), T_TRUE)
+    assert dt < 1e-9 and dr < 1e-6
+
+
+def test_solver_recovers_truth_exactly_without_noise():
+    caps = make_captures(6, seed=1)
+    res = solve_extrinsic(caps, CAMERA, BOARD)
+    dt, dr = transform_difference(res.T_cam_lidar, T_TRUE)
+    assert dt < 1e-6 and dr < 1e-5
+    assert res.used == list(range(6)) and not res.rejected
+    for e in res.errors.values():
+        assert e.reprojection_error_px < 1e-3 and e.translation_error_m < 1e-6
+
+
+def test_solver_with_noise_within_tolerance_and_covariance_honest():
+    caps = make_captures(20, seed=2, noise_m=0.02)
+    res = solve_extrinsic(caps, CAMERA, BOARD)
+    dt, dr = transform_difference(res.T_cam_lidar, T_TRUE)
+    assert dt < 0.01 and dr < 0.2
+    std = res.std_rad_m
+    assert res.covariance.shape == (6, 6)
+    assert np.all(std > 0) and std[3:].max() < 0.01
+    # the error is within a few sigma of the stated uncertainty
+    err_t = np.abs(res.T_cam_lidar[:3, 3] - T_TRUE[:3, 3])
+    assert np.all(err_t < 5 * std[3:] + 1e-4)
+
+
+def test_reference_planes_exact_without_noise():
+    caps = make_captures(5, seed=3)
+    T0 = T_TRUE @ make_transform(rotation_from_rpy(0.02, 0.01, -0.03), [0.05, 0.02, -0.03])
+    T = solve_planes_reference(
+        [c.lidar.points for c in caps], [c.image.T_cam_board for c in caps], T0
+    )
+    dt, dr = transform_difference(T, T_TRUE)
+    assert dt < 1e-8 and dr < 1e-6
+
+
+def test_outlier_capture_rejected_with_reason():
+    caps = make_captures(12, seed=4, noise_m=0.01)
+    bad = caps[5]
+    rng = np.random.default_rng(0)
+    shift = make_transform(rotation_from_rpy(0.0, 0.08, 0.0), [0.0, 0.0, 0.0])
+    # the LiDAR saw a different board pose than the camera (e.g. the board moved)
+    wrong = make_capture(rng, shift @ bad.image.T_cam_board, noise_m=0.01, cid=bad.id)
+    caps[5] = CaptureFeatures(bad.id, bad.image, wrong.lidar)
+    res = solve_extrinsic(caps, CAMERA, BOARD)
+    assert 5 in res.rejected and 5 not in res.used
+    assert "inconsistent with the other captures" in res.rejected[5]
+    assert len(res.rejected) == 1
+    dt, dr = transform_difference(res.T_cam_lidar, T_TRUE)
+    assert dt < 0.01 and dr < 0.3
+
+
+def test_parallel_boards_warn_and_covariance_shows_it():
+    caps = make_captures(6, seed=5, parallel=True)
+    msg = diversity_warning(caps, SolverSettings().diversity_min)
+    assert msg and "nearly parallel" in msg
+    res = solve_extrinsic(
+        make_captures(6, seed=5, parallel=True, noise_m=0.01),
+        CAMERA,
+        BOARD,
+        SolverSettings(reject_outliers=False),
+    )
+    assert any("nearly parallel" in w for w in res.warnings)
+    good = solve_extrinsic(make_captures(6, seed=5, noise_m=0.01), CAMERA, BOARD)
+    assert not any("pose diversity" in w for w in good.warnings)
+    # with planes only, parallel boards leave the in-plane translation free: huge/inf sigma
+    planes = SolverSettings(reject_outliers=False, use_edges=False, use_corners=False)
+    bad = solve_extrinsic(
+        make_captures(6, seed=5, parallel=True, noise_m=0.01), CAMERA, BOARD, planes
+    )
+    ok = solve_extrinsic(make_captures(6, seed=5, noise_m=0.01), CAMERA, BOARD, planes)
+    assert np.isfinite(ok.std_rad_m).all() and ok.std_rad_m[3:].max() < 0.01
+    assert not np.isfinite(bad.std_rad_m[3:]).all() or bad.std_rad_m[3:].max() > 1.0
+
+
+def test_too_few_captures_raise():
+    caps = make_captures(2)
+    with pytest.raises(
+        CalibrationError, match=r"needs >= 3 usable captures, got 2 \(pose1, pose2\)"
+    ):
+        solve_extrinsic(caps, CAMERA, BOARD)
+
+
+def test_settings_validated():
+    with pytest.raises(ConfigError, match="min_captures"):
+        SolverSettings(min_captures=2)
+    with pytest.raises(ConfigError, match="loss"):
+        SolverSettings(loss="l3")
+
+
+def test_leave_one_out_close_to_full_fit():
+    caps = make_captures(8, seed=6, noise_m=0.01)
+    res = solve_extrinsic(caps, CAMERA, BOARD)
+    loo = leave_one_out(caps, res.used, res.T_cam_lidar, CAMERA, BOARD)
+    assert set(loo) == set(res.used)
+    for i, e in loo.items():
+        full = capture_error(res.T_cam_lidar, caps[i].image, caps[i].lidar, CAMERA)
+        # left out, a capture fits no better than when it was in the fit
+        assert e.reprojection_error_px >= full.reprojection_error_px - 0.5
+        assert e.reprojection_error_px < 20

@@ -196,11 +196,11 @@ class CameraModel:
             return uv, ok
         p = pts[ok]
         xy = p[:, :2] / p[:, 2:3]
-        r = np.linalg.norm(xy, axis=1)
-        if self.is_fisheye:
-            in_fov = np.arctan(r) <= self._max_radius
+        if np.isinf(self._max_radius):
+            in_fov = np.ones(p.shape[0], dtype=bool)
         else:
-            in_fov = r <= self._max_radius
+            r = np.sqrt(xy[:, 0] ** 2 + xy[:, 1] ** 2)
+            in_fov = (np.arctan(r) if self.is_fisheye else r) <= self._max_radius
         idx = np.flatnonzero(ok)
         ok[idx[~in_fov]] = False
         p = p[in_fov]
@@ -210,8 +210,10 @@ class CameraModel:
         if self.is_fisheye:
             proj, _ = cv2.fisheye.projectPoints(p.reshape(-1, 1, 3), zero, zero, self.K, self.D)
         elif self.D.size == 0 or not self.D.any():
-            h = p @ self.K.T
-            proj = h[:, :2] / h[:, 2:3]
+            K = self.K
+            proj = np.empty((p.shape[0], 2))
+            proj[:, 0] = K[0, 0] * xy[in_fov, 0] + K[0, 1] * xy[in_fov, 1] + K[0, 2]
+            proj[:, 1] = K[1, 1] * xy[in_fov, 1] + K[1, 2]
         else:
             proj, _ = cv2.projectPoints(p.reshape(-1, 1, 3), zero, zero, self.K, self.D)
         uv[ok] = proj.reshape(-1, 2)

@@ -69,8 +69,13 @@ def invert_transform(T: np.ndarray) -> np.ndarray:
 
 def transform_points(T_to_from: np.ndarray, points_from: np.ndarray) -> np.ndarray:
     """Apply ``T_to_from`` to (N, 3) points; returns (N, 3) float64."""
-    pts = np.asarray(points_from, dtype=np.float64)[:, :3]
-    return pts @ T_to_from[:3, :3].T + T_to_from[:3, 3]
+    pts = np.asarray(points_from, dtype=np.float64)
+    out = np.empty((pts.shape[0], 3))
+    # Column-wise: a (N, 3) @ (3, 3) product through BLAS is several times slower here.
+    for i in range(3):
+        R_i = T_to_from[i]
+        out[:, i] = pts[:, 0] * R_i[0] + pts[:, 1] * R_i[1] + pts[:, 2] * R_i[2] + R_i[3]
+    return out
 
 
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:

@@ -54,12 +54,14 @@ def project_points(
     """
     pts = as_points(points_lidar, "points_lidar")
     T_cam_lidar = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
-    points_cam = transform_points(T_cam_lidar, pts)
-    front = np.flatnonzero(points_cam[:, 2] > min_depth_m)
-    uv, ok = camera.project(points_cam[front])
+    r = T_cam_lidar[2]
+    z = pts[:, 0] * r[0] + pts[:, 1] * r[1] + pts[:, 2] * r[2] + r[3]
+    front = np.flatnonzero(z > min_depth_m)
+    points_cam = transform_points(T_cam_lidar, pts[front])
+    uv, ok = camera.project(points_cam)
     ok &= camera.in_image(uv)
     index = front[ok]
-    return Projection(uv[ok], points_cam[index, 2], index.astype(np.int64), points_cam[index])
+    return Projection(uv[ok], points_cam[ok, 2], index.astype(np.int64), points_cam[ok])
 
 
 def camera_from_projection_matrix(P: np.ndarray, width: int, height: int):

@@ -1,0 +1,401 @@
+"""LiDAR points into 2-D boxes: which points belong to each object, then its distance.
+
+For every box the points that project into it are a mix of the object, the ground, the
+background and nearer objects that overlap it. ``fuse_boxes`` separates them:
+
+1. ground rejection (one RANSAC plane, :mod:`lidarcam.fusion.ground`);
+2. Euclidean clustering of the points in the box's slightly enlarged frustum
+   (:mod:`lidarcam.fusion.clusters`);
+3. the object's cluster is the one that best explains the box: many points inside, few of
+   its points outside the box (background structures spill out of it), a depth consistent
+   with the box's height for the class, a footprint no larger than the class allows;
+4. nearest-object ownership: boxes are settled nearest first, and a point taken by a nearer
+   object is not available to a farther box behind it;
+5. distance = robust range to the nearest surface; centre = the visible surface completed by
+   the class's extent (:mod:`lidarcam.fusion.shape`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lidarcam.camera import CameraModel
+from lidarcam.errors import DataError
+from lidarcam.fusion.clusters import voxel_clusters
+from lidarcam.fusion.ground import GroundSettings, fit_ground_plane, ground_mask
+from lidarcam.fusion.priors import class_prior
+from lidarcam.fusion.shape import object_box
+from lidarcam.geometry import as_points, transform_points
+from lidarcam.projection import Projection, project_points
+
+
+@dataclass(frozen=True)
+class FusionSettings:
+    """Settings of point-to-box association and distance estimation.
+
+    Attributes:
+        method: ``"cluster"`` (the method above) or ``"shrink"`` (the Udacity baseline: all
+            non-ground points in the box shrunk by ``shrink``, no clustering).
+        shrink: shrink factor of the box (0.1 = 10 % off each side) for ``"shrink"``; with
+            ``"cluster"`` it is applied to the box before selection when > 0.
+        margin: the frustum searched for each box is the box enlarged by this fraction per side.
+        voxel_m: clustering voxel at 10 m range; it grows linearly with range (beam spacing),
+            clipped to [voxel_min_m, voxel_max_m].
+        min_points: fewer points than this: the estimate is flagged unreliable.
+        near_quantile: quantile of point ranges used as the nearest-surface distance.
+        depth_sigma: log-depth tolerance of the box-height depth cue.
+        max_overlap: a box covered more than this by nearer boxes is flagged unreliable.
+        remove_ground: run the ground rejection.
+        ground: ground-plane fit settings (LiDAR frame).
+    """
+
+    method: str = "cluster"
+    shrink: float = 0.0
+    margin: float = 0.15
+    voxel_m: float = 0.22
+    voxel_min_m: float = 0.2
+    voxel_max_m: float = 0.8
+    min_points: int = 5
+    near_quantile: float = 0.02
+    depth_sigma: float = 0.5
+    max_overlap: float = 0.5
+    remove_ground: bool = True
+    ground: GroundSettings = field(default_factory=GroundSettings)
+
+
+@dataclass
+class ObjectEstimate:
+    """One object: its box and what the LiDAR says about it.
+
+    ``distance_m`` is the range from the reference frame's origin to the object's nearest
+    surface; ``center_m`` its estimated 3-D centre in that frame; ``point_index`` the indices
+    of the points used, into the input cloud.
+    """
+
+    box_xyxy: tuple[float, float, float, float]
+    label: str
+    score: float
+    n_points: int
+    distance_m: float | None
+    center_m: list[float] | None
+    reliable: bool
+    reason: str | None = None
+    point_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
+
+    def to_json(self) -> dict:
+        return {
+            "box_xyxy": [float(v) for v in self.box_xyxy],
+            "label": self.label,
+            "score": float(self.score),
+            "n_points": int(self.n_points),
+            "distance_m": None if self.distance_m is None else round(float(self.distance_m), 4),
+            "center_m": None
+            if self.center_m is None
+            else [round(float(v), 4) for v in self.center_m],
+            "reliable": bool(self.reliable),
+            "reason": self.reason,
+        }
+
+
+@dataclass
+class FusionResult:
+    objects: list[ObjectEstimate]
+    projection: Projection  # every point that landed in the image
+    ground: np.ndarray  # (len(projection),) bool: ground points among them
+    ground_plane_lidar: np.ndarray | None
+
+
+def _box_tuple(box) -> tuple[tuple[float, float, float, float], str, float]:
+    if hasattr(box, "box_xyxy"):
+        return (
+            tuple(float(v) for v in box.box_xyxy),
+            str(getattr(box, "label", "")),
+            float(getattr(box, "score", 1.0) if getattr(box, "score", None) is not None else 1.0),
+        )
+    values = list(box)
+    return (
+        tuple(float(v) for v in values[:4]),
+        str(values[4]) if len(values) > 4 else "",
+        (float(values[5]) if len(values) > 5 else 1.0),
+    )
+
+
+def fuse_boxes(
+    points_lidar: np.ndarray,
+    boxes: Sequence,
+    camera: CameraModel,
+    T_cam_lidar: np.ndarray,
+    T_ref_lidar: np.ndarray | None = None,
+    settings: FusionSettings = FusionSettings(),
+) -> FusionResult:
+    """Distances and positions of the objects in 2-D boxes from one LiDAR sweep.
+
+    Args:
+        points_lidar: (N, >=3) float, LiDAR frame, metres.
+        boxes: objects with ``box_xyxy`` (pixels of the camera's image), ``label``, ``score``
+            (detections, label files), or tuples ``(x1, y1, x2, y2[, label[, score]])``.
+        camera: the image's intrinsics.
+        T_cam_lidar: LiDAR -> image camera frame.
+        T_ref_lidar: LiDAR -> the frame distances and centres are given in (KITTI: cam0_rect);
+            default the image camera's frame.
+        settings: association settings.
+    Returns:
+        One ``ObjectEstimate`` per box, in the order given, plus the projection.
+    """
+    pts = as_points(points_lidar, "points_lidar")[:, :3]
+    if settings.method not in ("cluster", "shrink"):
+        raise DataError(f"fusion method must be 'cluster' or 'shrink', got {settings.method!r}")
+    T_ref_lidar = T_cam_lidar if T_ref_lidar is None else T_ref_lidar
+    proj = project_points(pts, T_cam_lidar, camera)
+    fov_lidar = pts[proj.index]
+    plane = fit_ground_plane(fov_lidar, settings.ground) if settings.remove_ground else None
+    ground = ground_mask(fov_lidar, plane, settings.ground.clearance_m)
+    keep = np.flatnonzero(~ground)
+    uv = proj.uv[keep]
+    P = transform_points(T_ref_lidar, fov_lidar[keep])
+    cloud_index = proj.index[keep]
+    up_ref = T_ref_lidar[:3, :3] @ (
+        plane[:3] if plane is not None else np.asarray(settings.ground.up, dtype=np.float64)
+    )
+    ground_offset = None
+    if plane is not None:  # plane n.p + d = 0 in LiDAR -> n_ref.p = -d + n_ref.t in ref
+        ground_offset = float(-plane[3] + up_ref @ T_ref_lidar[:3, 3])
+    order_u = np.argsort(uv[:, 0], kind="stable")
+    u_sorted = uv[order_u, 0]
+    fx = float(camera.K[1, 1])
+
+    parsed = [_box_tuple(b) for b in boxes]
+    for box, _, _ in parsed:
+        if not (np.isfinite(box).all() and box[2] > box[0] and box[3] > box[1]):
+            raise DataError(f"box {list(box)}: expected finite x1 < x2, y1 < y2 (pixels)")
+
+    def candidates(box, margin):
+        w, h = box[2] - box[0], box[3] - box[1]
+        x1, x2 = box[0] - margin * w, box[2] + margin * w
+        y1, y2 = box[1] - margin * h, box[3] + margin * h
+        lo, hi = np.searchsorted(u_sorted, [x1, x2])
+        idx = order_u[lo:hi]
+        v = uv[idx, 1]
+        return idx[(v >= y1) & (v <= y2)]
+
+    def inside(idx, box, shrink):
+        w, h = box[2] - box[0], box[3] - box[1]
+        u, v = uv[idx, 0], uv[idx, 1]
+        return (
+            (u >= box[0] + shrink * w)
+            & (u <= box[2] - shrink * w)
+            & (v >= box[1] + shrink * h)
+            & (v <= box[3] - shrink * h)
+        )
+
+    selections: list[tuple[np.ndarray, float, float]] = []
+    if settings.method == "shrink":
+        for box, _, _ in parsed:
+            idx = candidates(box, 0.0)
+            selections.append((idx[inside(idx, box, settings.shrink)], 1.0, 0.0))
+    else:
+        frusta = [
+            _cluster_frustum(candidates(b, settings.margin), b, P, uv, inside, settings)
+            for b, _, _ in parsed
+        ]
+        selections = _assign(frusta, parsed, fx, settings, P.shape[0])
+
+    objects = []
+    settled: list[int] = []
+    nearest_order = np.argsort([_median_depth(P, s[0]) for s in selections], kind="stable")
+    rank = np.empty(len(parsed), dtype=np.int64)
+    rank[nearest_order] = np.arange(len(parsed))
+    for k, ((box, label, score), (sel, depth_weight, *_)) in enumerate(
+        zip(parsed, selections, strict=True)
+    ):
+        n = int(sel.size)
+        reasons = [selections[k][3]] if len(selections[k]) > 3 else []
+        distance = center = None
+        if n:
+            pts_obj = P[sel]
+            center, distance = object_box(
+                pts_obj, class_prior(label), up_ref, ground_offset, settings.near_quantile
+            )
+            center = center.tolist()
+        else:
+            reasons.append("no LiDAR points on the object")
+        if 0 < n < settings.min_points:
+            reasons.append(f"only {n} points")
+        overlap = _overlap_by_nearer(k, parsed, rank)
+        if overlap > settings.max_overlap:
+            reasons.append(f"{overlap:.0%} of the box covered by nearer objects")
+        if n and depth_weight < 0.05:
+            reasons.append("LiDAR depth disagrees with the box size")
+        settled.append(k)
+        objects.append(
+            ObjectEstimate(
+                box,
+                label,
+                score,
+                n,
+                distance,
+                center,
+                not reasons,
+                "; ".join(reasons) or None,
+                cloud_index[sel],
+            )
+        )
+    return FusionResult(objects, proj, ground, plane)
+
+
+def _median_depth(P: np.ndarray, sel: np.ndarray) -> float:
+    return float(np.median(P[sel, 2])) if sel.size else np.inf
+
+
+def _overlap_by_nearer(k: int, parsed, rank: np.ndarray) -> float:
+    """Share of box k's area covered by the union of boxes settled as nearer (raster)."""
+    box = parsed[k][0]
+    nearer = [parsed[j][0] for j in range(len(parsed)) if rank[j] < rank[k]]
+    if not nearer:
+        return 0.0
+    x1, y1, x2, y2 = box
+    gx = np.linspace(x1, x2, 16)
+    gy = np.linspace(y1, y2, 16)
+    X, Y = np.meshgrid(gx, gy)
+    covered = np.zeros_like(X, dtype=bool)
+    for a1, b1, a2, b2 in nearer:
+        covered |= (X >= a1) & (X <= a2) & (Y >= b1) & (Y <= b2)
+    return float(covered.mean())
+
+
+def _cluster_frustum(idx, box, P, uv, inside, settings):
+    """Cluster the points of one box's enlarged frustum (done once per box)."""
+    in_box = inside(idx, box, settings.shrink)
+    if not in_box.any():
+        return None
+    pts = P[idx]
+    ranges = np.sqrt((pts**2).sum(axis=1))
+    r_med = float(np.median(ranges[in_box]))
+    voxel = float(
+        np.clip(settings.voxel_m * r_med / 10.0, settings.voxel_min_m, settings.voxel_max_m)
+    )
+    return idx, in_box, pts, ranges, voxel_clusters(pts, voxel), uv[idx]
+
+
+def _assign(frusta, parsed, fy, settings, n_points):
+    """Greedy assignment of clusters to boxes, best-explained object first.
+
+    Each round every unsettled box proposes its best cluster among the points still free;
+    the proposal with the highest score is accepted and its points become owned, so a nearer
+    object's points are not available to the box of a farther one behind it (and an occluded
+    box cannot take the points of the object that occludes it).
+    """
+    owned = np.zeros(n_points, dtype=bool)
+    empty = (np.zeros(0, np.int64), 1.0, 0.0)
+    proposals = [
+        _choose(fr, b, lab, fy, settings, owned)
+        for fr, (b, lab, _) in zip(frusta, parsed, strict=True)
+    ]
+    result: list = [empty] * len(parsed)
+    open_boxes = set(range(len(parsed)))
+    while open_boxes:
+        k = max(open_boxes, key=lambda j: proposals[j][2])
+        result[k] = proposals[k]
+        open_boxes.discard(k)
+        taken = proposals[k][0]
+        if taken.size == 0:
+            continue
+        owned[taken] = True
+        for j in open_boxes:
+            fr = frusta[j]
+            if fr is not None and owned[proposals[j][0]].any():
+                proposals[j] = _choose(fr, parsed[j][0], parsed[j][1], fy, settings, owned)
+    # Two objects side by side at the same depth (people walking together) can hold one
+    # cluster that the first box took whole: a box left with a depth its size rules out may
+    # share the points of the overlapping box, flagged.
+    for k, (box, label, _) in enumerate(parsed):
+        if frusta[k] is None:
+            continue
+        strict_now = _strict_depth_weight(result[k], box, label, fy, settings, frusta[k])
+        if strict_now >= 0.8:
+            continue
+        shared = _choose(frusta[k], box, label, fy, settings, np.zeros(n_points, dtype=bool))
+        strict_shared = _strict_depth_weight(shared, box, label, fy, settings, frusta[k])
+        if strict_shared > 1.3 * strict_now and strict_shared >= 0.5:
+            result[k] = (*shared[:2], shared[2], "shares points with an overlapping box")
+    return result
+
+
+def _strict_depth_weight(selection, box, label, fy, settings, frustum) -> float:
+    """How well a selection's depth fits the box height for the class (both directions)."""
+    sel = selection[0]
+    if sel.size == 0:
+        return 0.0
+    idx, _, pts, *_ = frustum
+    z = np.median(pts[np.isin(idx, sel), 2])
+    z_expected = fy * class_prior(label).height_m / max(box[3] - box[1], 1.0)
+    return float(np.exp(-0.5 * (np.log(z / z_expected) / settings.depth_sigma) ** 2))
+
+
+def _range_split(ranges: np.ndarray, gap_m: float) -> np.ndarray:
+    """Labels splitting 1-D ranges at gaps larger than ``gap_m`` (or 3 % of the range)."""
+    order = np.argsort(ranges)
+    r = ranges[order]
+    cuts = np.diff(r) > np.maximum(gap_m, 0.03 * r[1:])
+    labels = np.empty(r.size, dtype=np.int64)
+    labels[order] = np.concatenate([[0], np.cumsum(cuts)])
+    return labels
+
+
+def _choose(frustum, box, label, fy, settings, owned):
+    """The points of the object in one box: (indices into P, depth-cue weight, score)."""
+    if frustum is None:
+        return np.zeros(0, np.int64), 1.0, 0.0
+    idx, in_box, pts, ranges, labels, uv_box = frustum
+    free = ~owned[idx]
+    in_box = in_box & free
+    if not in_box.any():
+        return np.zeros(0, np.int64), 1.0, 0.0
+    n_all = np.bincount(labels[free])
+    n_in = np.bincount(labels[in_box], minlength=n_all.size)
+    prior = class_prior(label)
+    box_w, box_h = box[2] - box[0], box[3] - box[1]
+    z_expected = fy * prior.height_m / max(box_h, 1.0)
+    max_extent = 1.5 * np.hypot(prior.length_m, prior.width_m) + 0.5
+    candidates = []
+    for c in np.argsort(-n_in)[:8]:
+        if n_in[c] == 0:
+            break
+        members = in_box & (labels == c)
+        candidates.append((members, n_all[c]))
+        spread = pts[members]
+        if len(spread) > 1 and np.ptp(spread[:, 0]) + np.ptp(spread[:, 2]) > max_extent:
+            # Too large for the class: several objects joined; split along the range.
+            sub = _range_split(ranges[members], 0.5)
+            where = np.flatnonzero(members)
+            for s_label in range(sub.max() + 1):
+                part = np.zeros_like(members)
+                part[where[sub == s_label]] = True
+                if part.sum() >= 3:
+                    candidates.append((part, part.sum()))
+    best, best_score, best_w = None, -1.0, 1.0
+    for members, total in candidates:
+        spread = pts[members]
+        z_c = float(np.median(spread[:, 2]))
+        # Box height underestimates the object when it is truncated/occluded: only penalise
+        # depths nearer than expected (ratio < 1) and far beyond it, with a soft log-normal.
+        ratio = z_c / z_expected
+        w_depth = float(np.exp(-0.5 * (np.log(ratio) / settings.depth_sigma) ** 2))
+        if ratio > 1.0:
+            w_depth = max(w_depth, float(np.exp(-0.5 * np.log(ratio) ** 2)))
+        n_c = int(members.sum())
+        extent = float(np.ptp(spread[:, 0]) + np.ptp(spread[:, 2])) if n_c > 1 else 0.0
+        w_size = 1.0 if extent <= max_extent else 0.3
+        # The object fills its box; a pole or a sign in front of it does not.
+        u_span, v_span = np.ptp(uv_box[members], axis=0) if n_c > 1 else (0.0, 0.0)
+        fill = np.clip(u_span / box_w, 0.05, 1.0) * np.clip(v_span / box_h, 0.05, 1.0)
+        score = n_c * (n_c / total) * w_depth * w_size * np.sqrt(fill)
+        if score > best_score:
+            best, best_score, best_w = members, score, w_depth
+    chosen = idx[best]
+    r = ranges[best]
+    gate = np.quantile(r, settings.near_quantile) + max_extent
+    return chosen[r <= gate], best_w, float(best_score)

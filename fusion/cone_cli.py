@@ -1,0 +1,119 @@
+"""``lidarcam bench cones``: range error of each sensor against tape-measured cone tables."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from lidarcam.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+
+def _bins(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--bins: expected comma-separated distances in metres, got {text!r}"
+        ) from None
+
+
+def add_bench_cones(subparsers) -> None:
+    """Add the ``cones`` benchmark to the ``bench`` group's subparsers."""
+    from lidarcam.fusion.cone_bench import ConeBenchSettings
+
+    d = ConeBenchSettings()
+    p = subparsers.add_parser(
+        "cones",
+        help="camera vs LiDAR range error on tape-measured cone tables, with data checks",
+        description=(
+            "Read cone tables (wide: name, True x/y/Distance, <Sensor> x/y/Distance/Error; "
+            "pairs: True Distance / Error (Calculated - True) side by side; or the canonical "
+            "long CSV), recompute every range error, write OUT/summary.json, "
+            "OUT/cones_long.csv, OUT/settings.json and PNG figures, and print a table."
+        ),
+    )
+    p.add_argument("tables", nargs="+", metavar="TABLE", help="table files (tsv/csv/txt)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument(
+        "--sensor",
+        default=None,
+        metavar="NAME",
+        help="sensor name for pairs tables, whose header names none (default: the file stem)",
+    )
+    p.add_argument(
+        "--per-table",
+        action="store_true",
+        help="keep each table's sensors apart as '<sensor> (<file stem>)' (default: merge "
+        "sensors of the same name across tables)",
+    )
+    p.add_argument(
+        "--bins",
+        type=_bins,
+        default=d.bins_m,
+        metavar="EDGES",
+        help="true-distance bin edges in metres for by_distance, the last bin open-ended "
+        f"(default: {','.join(f'{b:g}' for b in d.bins_m)})",
+    )
+    p.add_argument(
+        "--error-tolerance",
+        type=float,
+        default=d.error_tolerance_m,
+        metavar="M",
+        help="table error column vs recomputed error agreement, metres "
+        f"(default: {d.error_tolerance_m})",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(func=run)
+
+
+def format_table(summary: dict) -> str:
+    """The short aligned text table the command prints (one line per sensor + findings)."""
+    head = ("sensor", "n", "mean|e|", "median", "rmse", "max", "bias", "slope/m", "pos mean")
+    rows = []
+    for name, s in summary["sensors"].items():
+        pos = s["position_error_m"]["mean"]
+
+        def f(v, fmt=".3f"):
+            return "-" if v is None else format(v, fmt)
+
+        rows.append((
+            name, str(s["n"]), f(s["mean_abs_error_m"]), f(s["median_abs_error_m"]),
+            f(s["rmse_m"]), f(s["max_abs_error_m"]), f(s["bias_m"], "+.3f"),
+            f(s["slope_per_m"], "+.3f"), f(pos),
+        ))  # fmt: skip
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    lines = [
+        "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+        for r in [head, *rows]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    lines.append("(metres; error = measured - true distance; pos = 2-D position error)")
+    findings = summary["findings"]
+    lines.append(f"findings: {len(findings)}")
+    for item in findings:
+        who = item["sensor"] or "all sensors"
+        rows_text = ", ".join(item["rows"][:6]) + (" ..." if len(item["rows"]) > 6 else "")
+        lines.append(f"  {item['kind']} [{who}] {rows_text}")
+        lines.append(f"      {item['detail']}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from lidarcam.fusion.cone_bench import ConeBenchSettings, run_cone_bench
+
+    try:
+        settings = ConeBenchSettings(
+            bins_m=args.bins,
+            sensor_name=args.sensor,
+            per_table=args.per_table,
+            error_tolerance_m=args.error_tolerance,
+            figures=not args.no_figures,
+        )
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc)) from exc
+    summary = run_cone_bench(args.tables, args.out, settings)
+    print(format_table(summary))
+    print(f"wrote {', '.join(summary['outputs'])} to {args.out}")
+    return 0

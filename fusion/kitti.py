@@ -1,0 +1,98 @@
+"""Fusion on KITTI object frames: label boxes (or a detector's) in, one JSON + figure out.
+
+Distances and centres are in ``cam0_rect``, the frame of the KITTI labels (origin at the
+rectified reference camera's optical centre).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lidarcam.datasets.kitti import KittiLabel, KittiObject
+from lidarcam.errors import DataError
+from lidarcam.fusion.associate import FusionResult, FusionSettings, fuse_boxes
+
+log = logging.getLogger(__name__)
+FRAME_OF_REFERENCE = "cam0_rect"
+
+
+@dataclass(frozen=True)
+class Box:
+    """A 2-D box to fuse: pixels of image_2, a class name, a score."""
+
+    box_xyxy: tuple[float, float, float, float]
+    label: str
+    score: float = 1.0
+
+
+def label_boxes(labels: list[KittiLabel]) -> list[Box]:
+    """The label file as a detector: every non-DontCare label's 2-D box, score 1."""
+    return [Box(tuple(lab.box_xyxy), lab.type, 1.0) for lab in labels if not lab.is_dontcare]
+
+
+@dataclass
+class KittiFrameFusion:
+    frame: str
+    image: np.ndarray
+    points_velo: np.ndarray
+    result: FusionResult
+
+    def to_json(self) -> dict:
+        return {
+            "frame": self.frame,
+            "frame_of_reference": FRAME_OF_REFERENCE,
+            "objects": [o.to_json() for o in self.result.objects],
+        }
+
+
+def check_frame(dataset: KittiObject, frame: str, need_labels: bool = False) -> None:
+    """Raise DataError naming the missing file when a frame is incomplete."""
+    kinds = ["calib", "image_2", "velodyne"] + (["label_2"] if need_labels else [])
+    for kind in kinds:
+        if not dataset.has(kind, frame):
+            raise DataError(f"{dataset.path(kind, frame)}: missing for frame {frame}")
+
+
+def fuse_kitti_frame(
+    dataset: KittiObject, frame: str, boxes="labels", settings: FusionSettings = FusionSettings()
+) -> KittiFrameFusion:
+    """Fuse one KITTI frame.
+
+    Args:
+        boxes: ``"labels"`` (the frame's label_2 boxes), a callable detector
+            ``detector(image_bgr) -> detections``, or a list of boxes.
+    """
+    check_frame(dataset, frame, need_labels=isinstance(boxes, str))
+    calib = dataset.calib(frame)
+    image = dataset.image(frame, 2)
+    points = dataset.velodyne(frame)
+    if isinstance(boxes, str):
+        if boxes != "labels":
+            raise DataError(f"boxes must be 'labels', a detector or a list, got {boxes!r}")
+        box_list = label_boxes(dataset.labels(frame))
+    elif callable(boxes):
+        box_list = list(boxes(image))
+    else:
+        box_list = list(boxes)
+    camera, _ = calib.camera(2, image.shape[1], image.shape[0])
+    result = fuse_boxes(
+        points, box_list, camera, calib.T_cam_velo(2), calib.T_cam0rect_velo, settings
+    )
+    return KittiFrameFusion(frame, image, points, result)
+
+
+def write_frame_outputs(fused: KittiFrameFusion, out_dir: str | Path) -> tuple[Path, Path]:
+    """``OUT/<frame>.json`` and ``OUT/<frame>_fusion.png``, atomically."""
+    from lidarcam.fusion.figures import fusion_overlay
+    from lidarcam.io import write_image, write_json
+
+    out_dir = Path(out_dir)
+    json_path = write_json(out_dir / f"{fused.frame}.json", fused.to_json())
+    png_path = write_image(
+        out_dir / f"{fused.frame}_fusion.png", fusion_overlay(fused.image, fused.result)
+    )
+    return json_path, png_path

@@ -1,0 +1,114 @@
+"""From the visible points of one object to its nearest-surface range and 3-D centre.
+
+The centre is the visible surface completed by the class's typical extent: an L-shape
+(rectangle) fit in the ground plane gives the object's axes and its visible edges; each
+extent shorter than the class's is extended away from the sensor, because what the LiDAR sees
+is the near side of the object.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lidarcam.fusion.priors import ClassPrior
+
+_ANGLES = np.radians(np.arange(0.0, 90.0, 2.0))
+_COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
+
+
+def nearest_range_m(points: np.ndarray, quantile: float = 0.02) -> float:
+    """Robust range (metres) from the frame origin to the nearest surface of (N, 3) points:
+    a low quantile of the ranges, never the single nearest point (stray returns)."""
+    r = np.sort(np.linalg.norm(points, axis=1))
+    if r.size <= 2:
+        return float(r[0])
+    k = max(1, int(np.floor(quantile * (r.size - 1))))
+    return float(r[k])
+
+
+def ground_basis(up: np.ndarray) -> np.ndarray:
+    """(3, 3) rows e_a, e_b, e_up: two horizontal axes and the up axis of a frame with up."""
+    up = up / np.linalg.norm(up)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    e_a = ref - (ref @ up) * up
+    e_a /= np.linalg.norm(e_a)
+    return np.stack([e_a, np.cross(up, e_a), up])
+
+
+def _best_heading(q: np.ndarray) -> float:
+    """L-shape fitting (Zhang et al. 2017, closeness criterion) of (N, 2) ground-plane points;
+    returns the rectangle's heading in [0, pi/2)."""
+    c1 = q[:, :1] * _COS + q[:, 1:2] * _SIN
+    c2 = -q[:, :1] * _SIN + q[:, 1:2] * _COS
+    d1 = np.minimum(c1.max(axis=0) - c1, c1 - c1.min(axis=0))
+    d2 = np.minimum(c2.max(axis=0) - c2, c2 - c2.min(axis=0))
+    closeness = (1.0 / np.maximum(np.minimum(d1, d2), 0.05)).sum(axis=0)
+    return float(_ANGLES[int(np.argmax(closeness))])
+
+
+def _extend(lo: float, hi: float, target: float) -> tuple[float, float]:
+    """Extend the visible span [lo, hi] (origin at the sensor, 0) to at least ``target``."""
+    if hi - lo >= target:
+        return lo, hi
+    if lo >= 0:  # sensor before the span: the near edge (lo) is the visible one
+        return lo, lo + target
+    if hi <= 0:
+        return hi - target, hi
+    mid = (lo + hi) / 2
+    return mid - target / 2, mid + target / 2
+
+
+def _robust_span(values: np.ndarray, quantile: float) -> tuple[float, float]:
+    if values.size >= 20:
+        lo, hi = np.quantile(values, [quantile, 1 - quantile])
+        return float(lo), float(hi)
+    return float(values.min()), float(values.max())
+
+
+def object_box(
+    points: np.ndarray,
+    prior: ClassPrior,
+    up: np.ndarray,
+    ground_offset: float | None,
+    quantile: float = 0.02,
+) -> tuple[np.ndarray, float]:
+    """Estimated 3-D box of an object from its visible (N, 3) points.
+
+    Args:
+        points: the object's points in the reference frame (origin at the sensor).
+        prior: typical size of the object's class.
+        up: (3,) up direction in the reference frame.
+        ground_offset: ``g`` such that the ground is where ``p @ up == g`` (None: unknown).
+        quantile: the visible extents are taken between these quantiles of the points, so
+            that a stray return does not stretch the box.
+    Returns:
+        (centre (3,), range from the origin to the nearest point of the box): the same
+        definitions as the KITTI ground truth (box centre, nearest point of the 3-D box).
+    """
+    basis = ground_basis(up)
+    q = points @ basis[:2].T
+    h = points @ basis[2]
+    theta = _best_heading(q) if q.shape[0] >= 3 else 0.0
+    axes = np.array([[np.cos(theta), np.sin(theta)], [-np.sin(theta), np.cos(theta)]])
+    coords = q @ axes.T
+    spans = [_robust_span(coords[:, i], quantile) for i in range(2)]
+    ext = np.array([hi - lo for lo, hi in spans])
+    centroid = coords.mean(axis=0)
+    view = centroid / max(np.linalg.norm(centroid), 1e-9)
+    if ext.max() > 1.2 * prior.width_m:
+        length_axis = int(np.argmax(ext))
+    else:  # one face seen: the axis along the viewing ray is the object's length
+        length_axis = int(np.argmax(np.abs(view)))
+    targets = np.empty(2)
+    targets[length_axis] = prior.length_m
+    targets[1 - length_axis] = prior.width_m
+    full = [_extend(lo, hi, t) for (lo, hi), t in zip(spans, targets, strict=True)]
+    center_2d = np.array([(a + b) / 2 for a, b in full]) @ axes
+    top = float(h.max())
+    bottom = float(h.min()) if ground_offset is None else min(float(h.min()), ground_offset)
+    if top - bottom < 0.5 * prior.height_m:
+        bottom = top - prior.height_m
+    center = center_2d[0] * basis[0] + center_2d[1] * basis[1] + (top + bottom) / 2 * basis[2]
+    # Nearest point of the box to the origin: per axis, the gap from 0 to the span.
+    gaps = [max(lo, 0.0, -hi) for lo, hi in spans] + [max(bottom, 0.0, -top)]
+    return center, float(np.linalg.norm(gaps))

@@ -138,6 +138,8 @@ class ConeBenchSettings:
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise ConfigError(f"{name} must be > 0, got {value}")
+        if self.flip_min_share > 1:
+            raise ConfigError(f"flip_min_share must be <= 1, got {self.flip_min_share}")
         if self.min_rows < 2:
             raise ConfigError(f"min_rows must be >= 2, got {self.min_rows}")
 
@@ -155,6 +157,11 @@ def position_errors_m(records: ConeRecords) -> np.ndarray:
     return np.hypot(records.x_m - records.true_x_m, records.y_m - records.true_y_m)
 
 
+def _round(value: float) -> float:
+    """Reports keep micrometres: the tables are written in centimetres."""
+    return round(float(value), 6)
+
+
 def error_statistics(error_m: np.ndarray) -> dict:
     """n, mean/median/max of |error|, RMSE and bias (mean signed) of (N,) errors, metres.
 
@@ -168,11 +175,11 @@ def error_statistics(error_m: np.ndarray) -> dict:
     a = np.abs(e)
     return {
         "n": int(e.size),
-        "mean_abs_error_m": float(a.mean()),
-        "median_abs_error_m": float(np.median(a)),
-        "rmse_m": float(np.sqrt(np.mean(e**2))),
-        "max_abs_error_m": float(a.max()),
-        "bias_m": float(e.mean()),
+        "mean_abs_error_m": _round(a.mean()),
+        "median_abs_error_m": _round(np.median(a)),
+        "rmse_m": _round(np.sqrt(np.mean(e**2))),
+        "max_abs_error_m": _round(a.max()),
+        "bias_m": _round(e.mean()),
     }
 
 
@@ -212,10 +219,10 @@ def position_statistics(position_error_m: np.ndarray) -> dict:
         return {"n": 0, "mean": None, "median": None, "rmse": None, "max": None}
     return {
         "n": int(p.size),
-        "mean": float(p.mean()),
-        "median": float(np.median(p)),
-        "rmse": float(np.sqrt(np.mean(p**2))),
-        "max": float(p.max()),
+        "mean": _round(p.mean()),
+        "median": _round(np.median(p)),
+        "rmse": _round(np.sqrt(np.mean(p**2))),
+        "max": _round(p.max()),
     }
 
 
@@ -226,8 +233,8 @@ def sensor_summary(records: ConeRecords, settings: ConeBenchSettings) -> dict:
     trend = linear_trend(t, e)
     return {
         **error_statistics(e),
-        "slope_per_m": trend[0] if trend else None,
-        "intercept_m": trend[1] if trend else None,
+        "slope_per_m": _round(trend[0]) if trend else None,
+        "intercept_m": _round(trend[1]) if trend else None,
         "by_distance": by_distance(t, e, settings.bins_m),
         "position_error_m": position_statistics(position_errors_m(records)),
     }
@@ -414,7 +421,7 @@ def find_implausible_columns(records: ConeRecords, settings: ConeBenchSettings) 
                 k, dev, _ = fit
                 flagged.add(fa)
                 detail = (
-                    f"{_column_name(sensor, fa)} = {k:.4g} x {_column_name(sensor, fb)} on all "
+                    f"{_column_name(sensor, fa)} = {k:.3g} * {_column_name(sensor, fb)} on all "
                     f"{int(ok.sum())} rows (largest deviation {dev:.4f} m, within the rounding "
                     f"of the written values), while {_column_name(None, fa)} is not "
                     f"proportional to {_column_name(None, fb)}: a derived placeholder, not a "

@@ -174,7 +174,8 @@ def run_kitti_bench(
         rows.extend(rows_f)
         for k in detection_counts:
             detection_counts[k] += counts.get(k, 0)
-    scored = [r for r in rows if r["evaluated"]]
+    # With a detector, distance errors are over the labels it found (recall says the rest).
+    scored = [r for r in rows if r["evaluated"] and (isinstance(boxes, str) or r["matched"])]
     summary = {
         "dataset": str(dataset.root),
         "boxes": "labels" if isinstance(boxes, str) else "detector",
@@ -222,8 +223,10 @@ def _bench_frame(dataset, frame, boxes, settings, camera_range):
         counts = {"tp": match.tp, "fp": match.fp, "fn": match.fn}
         real = [lab for lab in labels if not lab.is_dontcare]
         pairs = list(enumerate(real))
-        det_of_label = match.detection_for_label  # label index (non-DontCare order) -> det idx
-        matched = {i: objects[j] for i, j in det_of_label.items() if j is not None}
+        det_of_label = [
+            j for lab, j in zip(labels, match.label_match, strict=True) if not lab.is_dontcare
+        ]  # non-DontCare order, like ``pairs``
+        matched = {i: objects[j] for i, j in enumerate(det_of_label) if j is not None}
     rows = [
         _object_row(frame, lab, points_in_label_box(pts_ref, lab), matched.get(i), settings)
         for i, lab in pairs

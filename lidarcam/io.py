@@ -155,3 +155,37 @@ def save_figure(fig: Any, path: PathLike, dpi: int = 110) -> Path:
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def read_extrinsics(path: PathLike) -> np.ndarray:
+    """``T_cam_lidar`` (4, 4) from ``extrinsics.yaml`` (key ``T_cam_lidar``) or from a KITTI
+    ``calib_velo_to_cam.txt`` (``R:`` and ``T:`` lines)."""
+    from lidarcam.geometry import check_transform
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: extrinsics file not found")
+    if path.suffix == ".txt":
+        values = {}
+        for line in path.read_text().splitlines():
+            key, _, rest = line.partition(":")
+            values[key.strip()] = rest.split()
+        try:
+            R = np.array(values["R"], dtype=np.float64).reshape(3, 3)
+            t = np.array(values["T"], dtype=np.float64).reshape(3)
+        except (KeyError, ValueError) as exc:
+            raise DataError(f"{path}: expected KITTI 'R:' (9 numbers) and 'T:' (3) lines") from exc
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, t
+    else:
+        data = read_yaml(path)
+        if not isinstance(data, dict) or "T_cam_lidar" not in data:
+            raise DataError(f"{path}: no T_cam_lidar key (4 rows of 4 numbers)")
+        try:
+            T = np.array(data["T_cam_lidar"], dtype=np.float64).reshape(4, 4)
+        except ValueError as exc:
+            raise DataError(f"{path}: T_cam_lidar must be 4 rows of 4 numbers") from exc
+    try:
+        return check_transform(T, f"{path}: T_cam_lidar", tol=1e-4)
+    except DataError as exc:
+        raise DataError(str(exc)) from None

@@ -1,0 +1,221 @@
+"""``lidarcam fuse`` and ``lidarcam bench kitti``."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+def _add_box_source(p: argparse.ArgumentParser) -> None:
+    src = p.add_mutually_exclusive_group()
+    src.add_argument(
+        "--boxes",
+        default=None,
+        help="'labels' (KITTI label_2 boxes) or, with --image, a KITTI-format "
+        "label/detection file of 2-D boxes",
+    )
+    src.add_argument(
+        "--model",
+        default=None,
+        help="ONNX detector: 'default' (bundled NanoDet-m) or a path to .onnx",
+    )
+    p.add_argument("--conf", type=float, default=None, help="detector score threshold")
+    p.add_argument("--iou", type=float, default=0.5, help="detector NMS IoU threshold")
+    p.add_argument(
+        "--classes", nargs="+", default=None, help="keep only these detector classes (names or ids)"
+    )
+    p.add_argument(
+        "--tile",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="tile wide images for the detector (default: auto)",
+    )
+
+
+def _add_fusion_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--method",
+        choices=("cluster", "shrink"),
+        default="cluster",
+        help="point-to-box association: clustering (default) or the shrunk-box baseline",
+    )
+    p.add_argument(
+        "--shrink",
+        type=float,
+        default=None,
+        help="box shrink factor per side (default 0 for cluster, 0.1 for shrink)",
+    )
+
+
+def _fusion_settings(args):
+    from lidarcam.fusion.associate import FusionSettings
+
+    shrink = args.shrink if args.shrink is not None else (0.1 if args.method == "shrink" else 0.0)
+    if not 0.0 <= shrink < 0.5:
+        from lidarcam.errors import ConfigError
+
+        raise ConfigError(f"--shrink {shrink}: expected a fraction in [0, 0.5)")
+    return FusionSettings(method=args.method, shrink=shrink)
+
+
+def _detector(args):
+    if args.model is None:
+        return None
+    from lidarcam.detectors import load_detector
+
+    kwargs = {"iou": args.iou, "tile": args.tile, "classes": args.classes}
+    if args.conf is not None:
+        kwargs["conf"] = args.conf
+    return load_detector(args.model, **kwargs)
+
+
+def add_fuse(subparsers) -> None:
+    p = subparsers.add_parser(
+        "fuse",
+        help="LiDAR distances for the 2-D boxes of an image (labels or a detector)",
+        description="Project a LiDAR sweep into an image, find each box's object points and "
+        "estimate its distance and 3-D position. KITTI mode: --kitti DIR --frame ID."
+        " Any sensor plate: --image, --cloud, --camera, --extrinsics.",
+    )
+    p.add_argument("--kitti", type=Path, help="KITTI object folder (training/ or its parent)")
+    p.add_argument("--frame", nargs="+", help="KITTI frame id(s), e.g. 000134")
+    p.add_argument("--image", type=Path, help="an image (non-KITTI mode)")
+    p.add_argument("--cloud", type=Path, help="its LiDAR sweep (.pcd .ply .bin .npy)")
+    p.add_argument("--camera", type=Path, help="camera.yaml of the image")
+    p.add_argument("--extrinsics", type=Path, help="extrinsics.yaml with T_cam_lidar")
+    _add_box_source(p)
+    _add_fusion_options(p)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=run_fuse)
+
+
+def run_fuse(args) -> int:
+    from lidarcam.errors import ConfigError
+
+    settings = _fusion_settings(args)
+    detector = _detector(args)
+    if args.kitti is not None:
+        from lidarcam.datasets.kitti import KittiObject
+        from lidarcam.fusion.kitti import fuse_kitti_frame, write_frame_outputs
+
+        if not args.frame:
+            raise ConfigError("--kitti needs --frame ID [ID ...]")
+        boxes = detector if detector is not None else (args.boxes or "labels")
+        if isinstance(boxes, str) and boxes != "labels":
+            raise ConfigError("with --kitti, --boxes must be 'labels' (or use --model)")
+        dataset = KittiObject(args.kitti)
+        for frame in args.frame:
+            fused = fuse_kitti_frame(dataset, frame, boxes, settings)
+            json_path, png_path = write_frame_outputs(fused, args.out)
+            _print_objects(frame, fused.result.objects)
+            print(f"wrote {json_path} and {png_path}")
+        return 0
+    if args.image is None:
+        raise ConfigError("give --kitti DIR --frame ID, or --image/--cloud/--camera/--extrinsics")
+    from lidarcam.fusion.plate import fuse_files
+
+    result_json, png_path, json_path = fuse_files(
+        args.image,
+        args.cloud,
+        args.camera,
+        args.extrinsics,
+        boxes=detector if detector is not None else args.boxes,
+        settings=settings,
+        out_dir=args.out,
+    )
+    _print_objects(result_json["frame"], result_json["objects"])
+    print(f"wrote {json_path} and {png_path}")
+    return 0
+
+
+def _print_objects(frame: str, objects) -> None:
+    print(f"frame {frame}: {len(objects)} objects")
+    for o in objects:
+        o = o if isinstance(o, dict) else o.to_json()
+        d = "   -   " if o["distance_m"] is None else f"{o['distance_m']:6.2f} m"
+        flag = "" if o["reliable"] else f"  (unreliable: {o.get('reason')})"
+        print(f"  {o['label'][:14]:14s} {d}  {o['n_points']:5d} pts{flag}")
+
+
+def add_bench_kitti(subparsers) -> None:
+    p = subparsers.add_parser(
+        "kitti",
+        help="LiDAR (and camera) range error against KITTI object labels",
+        description="For every labelled object: ground truth = range from the cam0_rect "
+        "origin to the nearest point of its 3-D box, and its centre; our "
+        "estimate; the errors, per class and distance bin.",
+    )
+    p.add_argument("--kitti", type=Path, required=True, help="KITTI object folder")
+    p.add_argument("--frames", nargs="+", default=None, help="frame ids (default: all)")
+    _add_box_source(p)
+    _add_fusion_options(p)
+    p.add_argument(
+        "--camera-range",
+        choices=("mono", "stereo"),
+        default=None,
+        help="also estimate ranges from the camera alone and report them beside",
+    )
+    p.add_argument(
+        "--min-points",
+        type=int,
+        default=20,
+        help="score labels whose 3-D box holds at least this many points",
+    )
+    p.add_argument(
+        "--max-occlusion",
+        type=int,
+        default=1,
+        help="score labels up to this KITTI occlusion level (0-3)",
+    )
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=run_bench_kitti)
+
+
+def run_bench_kitti(args) -> int:
+    from lidarcam.errors import ConfigError
+    from lidarcam.fusion.bench_kitti import (
+        KittiBenchSettings,
+        format_table,
+        run_kitti_bench,
+        write_bench_outputs,
+    )
+
+    if args.boxes not in (None, "labels"):
+        raise ConfigError("bench kitti: --boxes must be 'labels' (or use --model)")
+    detector = _detector(args)
+    settings = KittiBenchSettings(
+        max_occlusion=args.max_occlusion, min_points=args.min_points, fusion=_fusion_settings(args)
+    )
+    camera_range = None
+    if args.camera_range:
+        from lidarcam.fusion.camera_bench import camera_range_source
+
+        camera_range = camera_range_source(args.camera_range)
+    bench = run_kitti_bench(
+        args.kitti,
+        detector if detector is not None else "labels",
+        args.frames,
+        settings,
+        camera_range,
+    )
+    paths = write_bench_outputs(bench, args.out)
+    summary = bench["summary"]
+    print(
+        f"{summary['n_evaluated']} scored objects of {summary['n_labels']} labels, "
+        f"{len(summary['frames'])} frames"
+    )
+    for bad in summary["bad_frames"]:
+        print(f"  skipped frame {bad['frame']}: {bad['reason']}")
+    if "detection" in summary:
+        det = summary["detection"]
+        print(f"detection: recall {det['recall']}, precision {det['precision']} (IoU 0.5)")
+    print("LiDAR:")
+    print(format_table(summary, "lidar"))
+    if "camera" in summary:
+        print(f"camera ({args.camera_range}):")
+        print(format_table(summary, "camera"))
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0

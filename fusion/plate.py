@@ -1,0 +1,71 @@
+"""Fusion for any sensor plate: an image, its sweep, ``camera.yaml`` and ``extrinsics.yaml``."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from lidarcam.camera import CameraModel
+from lidarcam.clouds import read_cloud
+from lidarcam.errors import ConfigError
+from lidarcam.fusion.associate import FusionSettings, fuse_boxes
+from lidarcam.io import read_extrinsics, read_image
+
+
+def read_box_file(path: str | os.PathLike):
+    """2-D boxes from a KITTI-format label or detection file (DontCare skipped)."""
+    from lidarcam.datasets.kitti import read_labels
+    from lidarcam.fusion.kitti import label_boxes
+
+    labels = read_labels(path)
+    boxes = label_boxes(labels)
+    for box, lab in zip(boxes, [lab for lab in labels if not lab.is_dontcare], strict=True):
+        if lab.score is not None:
+            object.__setattr__(box, "score", lab.score)
+    return boxes
+
+
+def fuse_files(
+    image_path, cloud_path, camera_path, extrinsics_path, boxes, settings=None, out_dir=None
+):
+    """Fuse one image + sweep pair. ``boxes``: a detector, a box file path, or a box list.
+
+    Returns ``(result_json, png_path, json_path)``; frame id = the image's file stem.
+    Distances and centres are in the camera frame (``frame_of_reference: "camera"``).
+    """
+    from lidarcam.fusion.figures import fusion_overlay
+    from lidarcam.io import write_image, write_json
+
+    for name, value in (
+        ("--cloud", cloud_path),
+        ("--camera", camera_path),
+        ("--extrinsics", extrinsics_path),
+    ):
+        if value is None:
+            raise ConfigError(f"fuse --image needs {name}")
+    if boxes is None:
+        raise ConfigError("fuse --image needs --model or --boxes FILE")
+    settings = settings or FusionSettings()
+    image = read_image(image_path)
+    camera = CameraModel.from_file(camera_path)
+    camera.check_image(image, str(image_path))
+    cloud = read_cloud(cloud_path, nonfinite="drop")
+    T_cam_lidar = read_extrinsics(extrinsics_path)
+    if callable(boxes):
+        box_list = list(boxes(image))
+    elif isinstance(boxes, str | os.PathLike):
+        box_list = read_box_file(boxes)
+    else:
+        box_list = list(boxes)
+    result = fuse_boxes(cloud.xyz, box_list, camera, T_cam_lidar, None, settings)
+    frame = Path(image_path).stem
+    result_json = {
+        "frame": frame,
+        "frame_of_reference": "camera",
+        "objects": [o.to_json() for o in result.objects],
+    }
+    png_path = json_path = None
+    if out_dir is not None:
+        json_path = write_json(Path(out_dir) / f"{frame}.json", result_json)
+        png_path = write_image(Path(out_dir) / f"{frame}_fusion.png", fusion_overlay(image, result))
+    return result_json, png_path, json_path

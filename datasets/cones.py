@@ -166,9 +166,11 @@ class _Cells:
         self.header_line = header_line
         self.header = [" ".join(c.split()) for c in self._split(header_text)]
         body = numbered[1:]
-        # trailing notes: lines with no separator at all after the last real data line
+        # trailing notes: non-numeric lines without any separator after the last data line
         cut = len(body)
         while cut > 0 and self.separator not in body[cut - 1][1]:
+            if _is_number(body[cut - 1][1]):
+                break
             cut -= 1
         self.ignored_lines = tuple(n for n, _ in body[cut:])
         if self.ignored_lines:
@@ -179,26 +181,38 @@ class _Cells:
                 ", ".join(map(str, self.ignored_lines)),
             )
         self.rows: list[tuple[int, list[str]]] = []
-        width = len(self.header)
         for n, line in body[:cut]:
             cells = [c.strip() for c in self._split(line)]
-            while len(cells) > width and cells[-1] == "":
-                cells.pop()  # spreadsheet exports pad lines with empty cells
             if all(c == "" for c in cells):
                 continue
-            if len(cells) < width:
-                raise DataError(
-                    f"{path}: line {n}: ragged row: {len(cells)} cells, the header has {width}; "
-                    f"column {len(cells) + 1} ({self.header[len(cells)]!r}) is missing"
-                )
-            if len(cells) > width:
-                raise DataError(
-                    f"{path}: line {n}: ragged row: {len(cells)} cells, the header has {width}; "
-                    f"column {width + 1} has no header"
-                )
             self.rows.append((n, cells))
         if not self.rows:
             raise DataError(f"{path}: empty table: a header on line {header_line} but no data rows")
+
+    def check_widths(self, pairs: bool = False) -> None:
+        """Every data line must have the header's number of cells (trailing empty cells
+        aside; in a pairs table, whole trailing pairs may be absent: unequal columns)."""
+        width = len(self.header)
+        for k, (n, cells) in enumerate(self.rows):
+            while len(cells) > width and cells[-1] == "":
+                cells.pop()  # spreadsheet exports pad lines with empty cells
+            if pairs and len(cells) < width:
+                filled = len(cells)
+                while filled > 0 and cells[filled - 1] == "":
+                    filled -= 1
+                if filled % 2 == 0:
+                    cells = cells + [""] * (width - len(cells))
+                    self.rows[k] = (n, cells)
+            if len(cells) < width:
+                raise DataError(
+                    f"{self.path}: line {n}: ragged row: {len(cells)} cells, the header has "
+                    f"{width}; column {len(cells) + 1} ({self.header[len(cells)]!r}) is missing"
+                )
+            if len(cells) > width:
+                raise DataError(
+                    f"{self.path}: line {n}: ragged row: {len(cells)} cells, the header has "
+                    f"{width}; column {width + 1} has no header"
+                )
 
     def _split(self, line: str) -> list[str]:
         return next(csv.reader([line], delimiter=self.separator, skipinitialspace=True))
@@ -220,6 +234,14 @@ class _Cells:
                 f"{cell!r} is not a number"
             )
         return value
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text.strip().replace(",", "."))
+    except ValueError:
+        return False
+    return True
 
 
 def _detect_separator(path: Path, line: int, header: str) -> str:
@@ -311,6 +333,7 @@ def read_cone_table(path: str | os.PathLike, pairs_sensor: str | None = None) ->
         raise DataError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
     cells = _Cells(path, text)
     layout = _layout(cells)
+    cells.check_widths(pairs=layout == "pairs")
     if layout == "long":
         table = _read_long(cells)
     elif layout == "pairs":

@@ -380,7 +380,7 @@ def _proportional(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float] | 
     ok = np.isfinite(a) & np.isfinite(b) & (np.abs(b) > 1e-9)
     if ok.sum() == 0 or np.ptp(a[ok]) == 0:
         return None
-    k = float(np.median(a[ok] / b[ok]))
+    k = float(np.sum(a[ok] * b[ok]) / np.sum(b[ok] ** 2))  # least squares through 0
     dev = float(np.max(np.abs(a[ok] - k * b[ok])))
     tol = 0.5 * 10.0 ** -_decimals(a[ok]) + abs(k) * 0.5 * 10.0 ** -_decimals(b[ok]) + 1e-9
     return k, dev, tol
@@ -421,7 +421,7 @@ def find_implausible_columns(records: ConeRecords, settings: ConeBenchSettings) 
                 k, dev, _ = fit
                 flagged.add(fa)
                 detail = (
-                    f"{_column_name(sensor, fa)} = {k:.3g} * {_column_name(sensor, fb)} on all "
+                    f"{_column_name(sensor, fa)} = {k:.2g} * {_column_name(sensor, fb)} on all "
                     f"{int(ok.sum())} rows (largest deviation {dev:.4f} m, within the rounding "
                     f"of the written values), while {_column_name(None, fa)} is not "
                     f"proportional to {_column_name(None, fb)}: a derived placeholder, not a "
@@ -525,10 +525,18 @@ def find_error_column_mismatches(
     return findings
 
 
+def theil_sen(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Robust line y = slope * x + intercept: median of pairwise slopes (Theil-Sen), and the
+    intercept median(y) - slope * median(x). Needs two distinct x values."""
+    i, j = np.triu_indices(x.size, k=1)
+    dx = x[j] - x[i]
+    keep = dx != 0
+    slope = float(np.median((y[j] - y[i])[keep] / dx[keep]))
+    return slope, float(np.median(y) - slope * np.median(x))
+
+
 def find_flipped_error_signs(records: ConeRecords, settings: ConeBenchSettings) -> list[dict]:
     """Signed errors that fit their sensor's robust (Theil-Sen) trend only when negated."""
-    from scipy import stats
-
     findings = []
     for sensor in records.sensors:
         idx = np.flatnonzero(records.sensor == sensor)
@@ -537,7 +545,7 @@ def find_flipped_error_signs(records: ConeRecords, settings: ConeBenchSettings) 
         ok = np.isfinite(t) & np.isfinite(e)
         if ok.sum() < settings.min_rows or np.ptp(t[ok]) == 0:
             continue
-        slope, intercept, _, _ = stats.theilslopes(e[ok], t[ok])
+        slope, intercept = theil_sen(t[ok], e[ok])
         trend = slope * t + intercept
         resid, resid_flip = e - trend, -e - trend
         mad = np.median(np.abs(resid[ok] - np.median(resid[ok])))

@@ -89,7 +89,7 @@ class ImageBoardSettings:
     partial_pattern: tuple[int, int] | None = (3, 3)
     border_margin_px: float = 2.0
     max_edge_width_px: float = 5.0
-    max_pnp_rms_px: float = 1.5
+    max_pnp_rms_px: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -173,8 +173,15 @@ class StereoSettings:
         min_pixels: fewer valid core pixels than this: no estimate.
         min_valid_share: fewer valid core pixels than this share of the core: unreliable.
         log_bin: histogram bin width in log-depth (0.04 = 4 % of the depth).
-        min_cluster_share: the object is the nearest depth cluster with at least this share
-            of the valid core pixels (else the largest cluster).
+        min_cluster_share: depth clusters with at least this share of the valid core pixels
+            are candidates for the object (none: the largest cluster).
+        cluster_rule: which candidate is the object: ``"largest"`` (the depth mode: a box
+            drawn around an object is mostly that object), ``"nearest"`` (thin objects in
+            front of a busy background), or ``"prior"`` (the one closest to the
+            class-height depth ``f H / box height``; wrong when an occluder hides the bottom
+            of the object, as the box is then too short; nearest for unknown classes or boxes
+            cut at the top/bottom border). On the KITTI stereo frame, largest did best (see
+            ``scripts/bench_camera_range.py``).
         near_percentile: ``distance_m`` is this percentile of the ranges of the object's
             per-column nearest points (each column at its median depth, which averages the
             disparity noise): the nearest visible surface, robust to stray pixels.
@@ -203,6 +210,7 @@ class StereoSettings:
     min_valid_share: float = 0.2
     log_bin: float = 0.04
     min_cluster_share: float = 0.2
+    cluster_rule: str = "largest"
     near_percentile: float = 10.0
     min_column_pixels: int = 3
     min_reliable_disparity_px: float = 4.0
@@ -232,6 +240,11 @@ class StereoSettings:
             raise ConfigError(
                 f"StereoSettings.extent_prior must be 'road' or 'uniform', got "
                 f"{self.extent_prior!r}"
+            )
+        if self.cluster_rule not in ("prior", "nearest", "largest"):
+            raise ConfigError(
+                f"StereoSettings.cluster_rule must be 'prior', 'nearest' or "
+                f"'largest', got {self.cluster_rule!r}"
             )
         if not 0 <= self.near_percentile <= 100:
             raise ConfigError(
@@ -648,18 +661,28 @@ def _core_window(box: np.ndarray, fraction: tuple[float, float], width: int, hei
     return u0, u1, v0, v1
 
 
-def foreground_cluster(depth_m: np.ndarray, log_bin: float, min_share: float) -> np.ndarray:
+def foreground_cluster(
+    depth_m: np.ndarray,
+    log_bin: float,
+    min_share: float,
+    prior_depth_m: float | None = None,
+    rule: str = "nearest",
+) -> np.ndarray:
     """Boolean mask of the object's pixels among box depths.
 
     Args:
         depth_m: (N,) float positive depths (metres).
         log_bin: histogram bin width in log-depth.
-        min_share: a cluster must hold this share of the pixels to count as the object.
+        min_share: a cluster must hold this share of the pixels to be a candidate.
+        prior_depth_m: expected depth of the object (e.g. class height / box height), for
+            ``rule="prior"``.
+        rule: among the candidates, ``"nearest"``, ``"largest"``, or ``"prior"`` (the one
+            whose median depth is closest to ``prior_depth_m`` in ratio; nearest without one).
     Returns:
         (N,) bool. The log-depth histogram (3-bin smoothed) is cut into clusters at empty
         bins (smoothed count < 1 % of N) and at valleys (a bin lower than half of the peaks on
-        both sides); the object is the nearest cluster holding ``min_share`` of the pixels,
-        or the largest cluster when none does.
+        both sides); the candidate chosen by ``rule``, or the largest cluster when no cluster
+        holds ``min_share`` of the pixels.
     """
     d = np.log(np.asarray(depth_m, np.float64))
     n = d.size
@@ -688,7 +711,16 @@ def foreground_cluster(depth_m: np.ndarray, log_bin: float, min_share: float) ->
         return np.ones(n, bool)
     masses = np.bincount(labels[labels >= 0], weights=counts[labels >= 0])
     big = np.flatnonzero(masses >= min_share * n)
-    k = int(big[0]) if big.size else int(np.argmax(masses))
+    if not big.size:
+        k = int(np.argmax(masses))
+    elif rule == "largest":
+        k = int(big[np.argmax(masses[big])])
+    elif rule == "prior" and prior_depth_m is not None and prior_depth_m > 0:
+        pixel_labels = labels[idx]
+        medians = np.array([np.median(d[pixel_labels == c]) for c in big])
+        k = int(big[np.argmin(np.abs(medians - np.log(prior_depth_m)))])
+    else:
+        k = int(big[0])
     return labels[idx] == k
 
 
@@ -763,7 +795,14 @@ def stereo_ranges(
             continue
         d = window[valid]
         z = fb / d
-        mask = foreground_cluster(z, settings.log_bin, settings.min_cluster_share)
+        size = class_size(label, settings.class_sizes)
+        prior = None
+        cut = box[1] <= 1 or box[3] >= height - 2
+        if size is not None and not cut:
+            prior = cam.f * size.height_m / (box[3] - box[1])
+        mask = foreground_cluster(
+            z, settings.log_bin, settings.min_cluster_share, prior, settings.cluster_rule
+        )
         z, d = z[mask], d[mask]
         u_fg, v_fg = uu[valid][mask], vv[valid][mask]
         xn, yn = cam.normalised(u_fg, v_fg)
@@ -773,7 +812,6 @@ def stereo_ranges(
             near = pts
         distance = float(np.percentile(np.linalg.norm(near, axis=1), settings.near_percentile))
         median_pt = np.median(pts, axis=0)
-        size = class_size(label, settings.class_sizes)
         centre = median_pt.copy()
         horiz = np.array([median_pt[0], 0.0, median_pt[2]])
         norm = float(np.linalg.norm(horiz))
@@ -878,3 +916,53 @@ def camera_ranges(
 
 def _fields(obj) -> dict:
     return {k: getattr(obj, k) for k in obj.__dataclass_fields__}
+
+
+def kitti_camera_range_source(
+    kind: str,
+    mono_settings: MonoSettings | None = None,
+    stereo_settings: StereoSettings | None = None,
+):
+    """A callable for ``run_kitti_bench(camera_range=...)``.
+
+    ``kind`` is ``"mono"`` (``mono_settings.method``, default ``"auto"``), ``"ground"``,
+    ``"height"``, ``"auto"`` or ``"stereo"``. The callable takes ``(dataset, frame, calib,
+    image, objects, labels)`` (``objects[i]`` has ``box_xyxy`` and ``label``, or is None when
+    the box was not found) and returns one estimate (or None) per object. For stereo it reads
+    ``image_3`` of the frame; a frame without it gets estimates without a value and a note,
+    so the LiDAR rows of that frame are still scored.
+    """
+    if kind not in METHODS:
+        raise ConfigError(f"camera range must be one of {METHODS}, got {kind!r}")
+
+    def source(dataset, frame, calib, image, objects, labels=None):
+        present = [i for i, obj in enumerate(objects) if obj is not None]
+        out: list[CameraRangeEstimate | None] = [None] * len(objects)
+        if not present:
+            return out
+        boxes = [objects[i].box_xyxy for i in present]
+        names = [str(getattr(objects[i], "label", "")) for i in present]
+        right = None
+        if kind == "stereo":
+            if not dataset.has("image_3", frame):
+                note = f"{dataset.path('image_3', frame)}: no right image for stereo"
+                log.warning("frame %s: %s", frame, note)
+                for i in present:
+                    out[i] = _none("stereo", note)
+                return out
+            right = dataset.image(frame, 3)
+        estimates = camera_ranges(
+            kind,
+            calib,
+            image,
+            right,
+            boxes_xyxy=boxes,
+            labels=names,
+            mono_settings=mono_settings,
+            stereo_settings=stereo_settings,
+        )
+        for i, est in zip(present, estimates):
+            out[i] = est
+        return out
+
+    return source

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import time
 from dataclasses import replace
@@ -36,6 +37,7 @@ from lidarcam.datasets.kitti import KittiObject
 from lidarcam.fusion.camera_range import (
     MonoSettings,
     StereoSettings,
+    class_size,
     foreground_cluster,
     mono_ranges,
     stereo_depth_m,
@@ -176,7 +178,7 @@ def _label(image, text, org, colour):
     draw_label(image, text, (max(org[0], 0), org[1]), colour, scale=0.4)
 
 
-def lidar_box_reference(proj, cam0_from_cam2_t, box, settings: StereoSettings) -> dict:
+def lidar_box_reference(proj, cam0_from_cam2_t, box, label, fy, settings: StereoSettings) -> dict:
     """LiDAR points in the same box core: plain median depth, and the foreground cluster's
     median depth and near range (cam0_rect), with the same clustering rule as stereo."""
     x1, y1, x2, y2 = box
@@ -188,7 +190,11 @@ def lidar_box_reference(proj, cam0_from_cam2_t, box, settings: StereoSettings) -
     pts = proj.points_cam[sel] - cam0_from_cam2_t
     if pts.shape[0] == 0:
         return {"n_points": 0}
-    fg = foreground_cluster(pts[:, 2], settings.log_bin, settings.min_cluster_share)
+    size = class_size(label, settings.class_sizes)
+    prior = fy * size.height_m / (y2 - y1) if size is not None and y2 < 373 else None
+    fg = foreground_cluster(
+        pts[:, 2], settings.log_bin, settings.min_cluster_share, prior, settings.cluster_rule
+    )
     ranges = np.linalg.norm(pts[fg], axis=1)
     return {
         "n_points": int(pts.shape[0]),
@@ -199,7 +205,12 @@ def lidar_box_reference(proj, cam0_from_cam2_t, box, settings: StereoSettings) -
     }
 
 
-def dense_check(disparity, calib, proj) -> dict:
+def dense_check(disparity, calib, proj, smooth_only: bool = False) -> dict:
+    """Stereo depth at every projected LiDAR point vs the LiDAR depth, by LiDAR-depth bin.
+    ``smooth_only``: only points whose 5x5 disparity neighbourhood is complete and spans
+    less than 1 px (away from depth edges, where both sensors' occlusions differ)."""
+    import cv2
+
     depth = stereo_depth_m(disparity, calib)
     h, w = depth.shape
     uv = np.round(proj.uv).astype(int)
@@ -207,6 +218,11 @@ def dense_check(disparity, calib, proj) -> dict:
     uv[:, 1] = np.clip(uv[:, 1], 0, h - 1)
     z_st = depth[uv[:, 1], uv[:, 0]].astype(np.float64)
     z_li = proj.depth
+    if smooth_only:
+        filled = np.nan_to_num(disparity, nan=-1000.0)
+        kernel = np.ones((5, 5), np.uint8)
+        spread = cv2.dilate(filled, kernel) - cv2.erode(filled, kernel)
+        z_st = np.where(spread[uv[:, 1], uv[:, 0]] < 1.0, z_st, np.nan)
     fb = float(calib.P[2][0, 0]) * calib.stereo_baseline_m
     out = {}
     for lo, hi in BINS_M:
@@ -228,6 +244,8 @@ def dense_check(disparity, calib, proj) -> dict:
 
 
 def run_stereo(root: Path, frame: str, out_dir: Path, base: StereoSettings, repeat: int) -> dict:
+    import cv2
+
     kitti = KittiObject(root)
     calib = kitti.calib(frame)
     left, right = kitti.image(frame, 2), kitti.image(frame, 3)
@@ -239,18 +257,24 @@ def run_stereo(root: Path, frame: str, out_dir: Path, base: StereoSettings, repe
         "block7": replace(base, block_size=7),
         "wls": replace(base, wls=True),
         "grey_sgbm": replace(base, grayscale=True, mode="sgbm"),
+        "rule_nearest": replace(base, cluster_rule="nearest"),
+        "rule_prior": replace(base, cluster_rule="prior"),
     }
     out: dict = {"frame": frame, "variants": {}}
     names = [b[0] for b in STEREO_BOXES]
     boxes = np.array([b[2] for b in STEREO_BOXES], dtype=np.float64)
     labels = [b[1] for b in STEREO_BOXES]
-    refs = [lidar_box_reference(proj, t_cam0_in_cam2, b, base) for b in boxes]
+    refs = [
+        lidar_box_reference(proj, t_cam0_in_cam2, b, lab, camera.K[1, 1], base)
+        for b, lab in zip(boxes, labels)
+    ]
     for key, settings in variants.items():
-        times = []
+        times, cpu = [], []
         for _ in range(repeat if key == "default" else 1):
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             disparity = stereo_disparity(left, right, settings)
             times.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - start_cpu)
         start = time.perf_counter()
         estimates = stereo_ranges(disparity, calib, boxes, labels, settings)
         box_time = time.perf_counter() - start
@@ -271,15 +295,19 @@ def run_stereo(root: Path, frame: str, out_dir: Path, base: StereoSettings, repe
             "settings": settings,
             "disparity_s": float(np.median(times)),
             "disparity_s_all": times,
+            "disparity_cpu_s": float(np.median(cpu)),
             "boxes_s": box_time,
             "valid_share": float(np.isfinite(disparity).mean()),
             "boxes": per_box,
             "median_abs_depth_minus_lidar_median_m": float(np.median(diffs)) if diffs else None,
             "dense": dense_check(disparity, calib, proj),
+            "dense_smooth_only": dense_check(disparity, calib, proj, smooth_only=True),
         }
         if key == "default":
             save_stereo_figures(out_dir, left, disparity, calib, proj, per_box)
     out["lidar_points_in_image"] = len(proj)
+    out["opencv_threads"] = cv2.getNumThreads()
+    out["load_average_1min"] = os.getloadavg()[0]
     return out
 
 
@@ -290,30 +318,50 @@ def save_stereo_figures(out_dir, left, disparity, calib, proj, per_box) -> None:
     from lidarcam.io import save_figure
 
     plt = pyplot()
-    fig, axes = plt.subplots(2, 1, figsize=(12, 7.5))
-    axes[0].imshow(cv2.cvtColor(left, cv2.COLOR_BGR2RGB))
-    shown = axes[1].imshow(disparity, cmap="turbo", vmin=0, vmax=np.nanpercentile(disparity, 99))
-    fig.colorbar(shown, ax=axes[1], fraction=0.02, label="disparity (px), white = invalid")
-    for row in per_box:
-        x1, y1, x2, y2 = row["box_xyxy"]
-        for ax in axes:
-            ax.add_patch(plt.Rectangle((x1, y1), x2 - x1, y2 - y1, fill=False, color="w", lw=1.2))
-        lid = row["lidar"].get("median_depth_m")
-        st = row["depth_m"]
-        text = f"st {st:.1f}" if st is not None else "st -"
-        text += f" / li {lid:.1f} m" if lid is not None else " / li -"
-        axes[0].text(
-            x1,
-            y1 - 3,
-            text,
-            color="yellow",
-            fontsize=7,
-            bbox={"facecolor": "black", "alpha": 0.6, "pad": 1},
+    vmax = float(np.nanpercentile(disparity, 99))
+    x0, y0 = 440, 140  # zoom on the parked cars
+    fig, axes = plt.subplots(4, 1, figsize=(13, 16), gridspec_kw={"hspace": 0.12})
+    panels = (
+        (axes[0], cv2.cvtColor(left, cv2.COLOR_BGR2RGB), None, False),
+        (axes[1], disparity, "turbo", False),
+        (axes[2], cv2.cvtColor(left[y0:, x0:], cv2.COLOR_BGR2RGB), None, True),
+        (axes[3], disparity[y0:, x0:], "turbo", True),
+    )
+    for ax, img, cmap, zoom in panels:
+        extent = None
+        if zoom:
+            extent = (x0 - 0.5, left.shape[1] - 0.5, left.shape[0] - 0.5, y0 - 0.5)
+        shown = ax.imshow(
+            img,
+            cmap=cmap,
+            vmin=0 if cmap else None,
+            vmax=vmax if cmap else None,
+            extent=extent,
+            interpolation="nearest",
         )
-    axes[0].set_title("image_2 with hand-picked boxes: stereo depth / LiDAR median depth (m)")
-    axes[1].set_title("SGBM disparity (default settings)")
-    for ax in axes:
-        ax.set_axis_off()
+        if cmap:
+            fig.colorbar(shown, ax=ax, fraction=0.02, label="disparity px (white: invalid)")
+        for row in per_box:
+            x1, y1, x2, y2 = row["box_xyxy"]
+            ax.add_patch(plt.Rectangle((x1, y1), x2 - x1, y2 - y1, fill=False, color="w", lw=1.2))
+            if zoom:
+                lid = row["lidar"].get("median_depth_m")
+                st = row["depth_m"]
+                text = (f"st {st:.1f}" if st is not None else "st -") + (
+                    f" / li {lid:.1f}" if lid is not None else " / li -"
+                )
+                ax.text(
+                    x1 + 2,
+                    y1 + 8,
+                    text,
+                    color="yellow",
+                    fontsize=7,
+                    bbox={"facecolor": "black", "alpha": 0.6, "pad": 1},
+                )
+    axes[0].set_title("image_2, hand-picked boxes")
+    axes[1].set_title("SGBM disparity (default StereoSettings)")
+    axes[2].set_title("zoom: stereo median depth / LiDAR median depth in the box core (m)")
+    axes[3].set_title("zoom: disparity")
     save_figure(fig, out_dir / "stereo_disparity_boxes.png")
 
     depth = stereo_depth_m(disparity, calib)
@@ -367,8 +415,10 @@ def print_stereo(report: dict) -> None:
     for key, v in report["variants"].items():
         print(
             f"\n[{key}] disparity {v['disparity_s']:.3f} s (runs "
-            f"{', '.join(f'{t:.3f}' for t in v['disparity_s_all'])}),"
-            f" boxes {v['boxes_s'] * 1000:.1f} ms, valid {v['valid_share']:.0%}"
+            f"{', '.join(f'{t:.3f}' for t in v['disparity_s_all'])}; "
+            f"CPU {v['disparity_cpu_s']:.3f} s),"
+            f" boxes {v['boxes_s'] * 1000:.1f} ms, valid {v['valid_share']:.0%}, median "
+            f"|stereo - LiDAR median depth| {v['median_abs_depth_minus_lidar_median_m']:.2f} m"
         )
         print(
             f"  {'box':31} {'st_depth':>8} {'li_med':>7} {'li_clu':>7} {'st-li':>6} "
@@ -389,16 +439,19 @@ def print_stereo(report: dict) -> None:
             )
         print(
             f"  dense: {'bin':8} {'n':>6} {'cover':>6} {'med|dz|':>8} {'p90|dz|':>8} "
-            f"{'med dz':>7} {'med|dd|px':>9}"
+            f"{'med dz':>7} {'med|dd|px':>9} {'med dd px':>9}   (* = smooth regions only)"
         )
-        for name, s in v["dense"].items():
+        rows = [(n, s) for n, s in v["dense"].items()]
+        rows += [(n + "*", s) for n, s in v["dense_smooth_only"].items()]
+        for name, s in rows:
             if s["median_abs_diff_m"] is None:
                 print(f"         {name:8} {s['n_lidar_points']:6d}")
                 continue
             print(
                 f"         {name:8} {s['n_lidar_points']:6d} {s['share_with_stereo']:6.0%} "
                 f"{s['median_abs_diff_m']:8.2f} {s['p90_abs_diff_m']:8.2f} "
-                f"{s['median_diff_m']:7.2f} {s['median_abs_disparity_diff_px']:9.2f}"
+                f"{s['median_diff_m']:7.2f} {s['median_abs_disparity_diff_px']:9.2f} "
+                f"{s['median_disparity_diff_px']:9.2f}"
             )
 
 

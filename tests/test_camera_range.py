@@ -172,6 +172,10 @@ def test_stereo_validation(stereo_scene):
         StereoSettings(block_size=4)
     with pytest.raises(ConfigError, match="mode"):
         StereoSettings(mode="bm")
+    with pytest.raises(ConfigError, match="cluster_rule"):
+        StereoSettings(cluster_rule="median")
+    with pytest.raises(ConfigError, match="core_fraction"):
+        StereoSettings(core_fraction=(0.0, 0.5))
 
 
 def test_foreground_cluster_prefers_near_cluster_with_share(rng):
@@ -183,6 +187,12 @@ def test_foreground_cluster_prefers_near_cluster_with_share(rng):
     # a near cluster below the share is noise: the largest wins
     mask = foreground_cluster(np.concatenate([near[:50], far]), 0.04, 0.2)
     assert not mask[:50].any() and mask[50:].mean() > 0.95
+    # the rules: largest, prior (closest to an expected depth), nearest
+    both = np.concatenate([near, far])
+    assert foreground_cluster(both, 0.04, 0.2, rule="largest")[300:].all()
+    assert foreground_cluster(both, 0.04, 0.2, 27.0, rule="prior")[300:].all()
+    assert foreground_cluster(both, 0.04, 0.2, 9.0, rule="prior")[:300].all()
+    assert foreground_cluster(both, 0.04, 0.2, None, rule="prior")[:300].all()
     # two touching clusters split at the valley
     touching = np.concatenate([rng.normal(10.0, 0.3, 400), rng.normal(13.0, 0.3, 600)])
     mask = foreground_cluster(touching, 0.04, 0.2)
@@ -364,3 +374,25 @@ def test_kitti_labelled_pedestrian_mono():
         "auto", kitti.calib("000000"), image, boxes_xyxy=[label.box_xyxy], labels=[label.type]
     )
     assert est.distance_m == pytest.approx(label.nearest_surface_distance_m(), abs=0.6)
+
+
+def test_kitti_bench_source_with_sample_frames(sample_kitti):
+    from lidarcam.datasets.kitti import KittiObject
+    from lidarcam.fusion.camera_range import kitti_camera_range_source
+
+    class Obj:
+        def __init__(self, lab):
+            self.box_xyxy, self.label = lab.box_xyxy, lab.type
+
+    dataset = KittiObject(sample_kitti)
+    frame = dataset.frames()[0]
+    labels = [lab for lab in dataset.labels(frame) if not lab.is_dontcare]
+    objects = [Obj(lab) for lab in labels]
+    objects[0] = None
+    args = (dataset, frame, dataset.calib(frame), dataset.image(frame), objects, labels)
+    mono = kitti_camera_range_source("mono")(*args)
+    assert mono[0] is None and all(e is not None for e in mono[1:])
+    stereo = kitti_camera_range_source("stereo")(*args)  # the samples have no image_3
+    assert all(e.distance_m is None and "image_3" in e.note for e in stereo[1:])
+    with pytest.raises(ConfigError, match="camera range"):
+        kitti_camera_range_source("sonar")

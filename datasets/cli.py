@@ -1,0 +1,105 @@
+"""``lidarcam simulate``: synthetic checkerboard captures with ground truth."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+log = logging.getLogger(__name__)
+
+
+def add_simulate(subparsers) -> None:
+    from lidarcam.datasets.lidar_models import LIDAR_MODELS
+
+    p = subparsers.add_parser(
+        "simulate",
+        help="synthetic checkerboard captures (images + LiDAR sweeps) with known ground truth",
+        description=(
+            "Write a capture folder (images/poseN.png, clouds/poseN.pcd, camera.yaml, "
+            "board.yaml) plus ground_truth.yaml (T_cam_lidar and per-pose board poses) and "
+            "ground_truth/poseN_board_indices.npy (the points that hit the board)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--lidar", default="vlp16", choices=sorted(LIDAR_MODELS), help="LiDAR model")
+    p.add_argument("--camera", default="pinhole", choices=("pinhole", "fisheye"))
+    p.add_argument("--camera-file", help="camera.yaml to use instead of the default --camera")
+    p.add_argument("--poses", type=int, default=10, help="number of captures")
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=None,
+        metavar="M",
+        help="range noise standard deviation in metres, e.g. 0.02 (default: the data sheet's "
+        "accuracy of the model, 0.02-0.03)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seeds extrinsic jitter, scene, poses, noise"
+    )
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace an earlier simulation in --out"
+    )
+    p.add_argument(
+        "--distance",
+        type=float,
+        nargs=2,
+        default=(2.0, 6.0),
+        metavar=("MIN", "MAX"),
+        help="board distance range (metres)",
+    )
+    p.add_argument("--max-tilt", type=float, default=40.0, help="board yaw/pitch/roll limit (deg)")
+    p.add_argument("--min-rings", type=int, default=4, help="scan lines that must cross the board")
+    p.add_argument(
+        "--pose-fov",
+        choices=("lidar", "common"),
+        default="lidar",
+        help="'common': board poses independent of --lidar (same poses for every model at one "
+        "seed: use it to compare models)",
+    )
+    p.add_argument(
+        "--beam-sigma",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="per-beam elevation offsets (1 sigma, degrees)",
+    )
+    p.add_argument("--no-stand", action="store_true", help="boards float (no post to the ground)")
+    p.add_argument("--no-images", action="store_true", help="LiDAR only (fast)")
+    p.add_argument("--blur", type=float, default=0.8, help="image blur sigma (pixels)")
+    p.add_argument("--pixel-noise", type=float, default=2.0, help="pixel noise sigma (grey levels)")
+    p.add_argument("--supersample", type=int, default=3, help="rays per pixel per axis at edges")
+    p.set_defaults(func=run_simulate)
+
+
+def run_simulate(args) -> int:
+    from lidarcam.datasets.simulator import SimSettings, simulate_captures
+
+    settings = SimSettings(
+        lidar=args.lidar,
+        camera=args.camera,
+        camera_file=args.camera_file,
+        n_poses=args.poses,
+        range_noise_m=args.noise,
+        seed=args.seed,
+        distance_m=tuple(args.distance),
+        max_tilt_deg=args.max_tilt,
+        min_rings=args.min_rings,
+        pose_fov=args.pose_fov,
+        beam_elevation_sigma_deg=args.beam_sigma,
+        board_stand=not args.no_stand,
+        render_images=not args.no_images,
+        blur_sigma_px=args.blur,
+        pixel_noise=args.pixel_noise,
+        supersample=args.supersample,
+    )
+    quiet = logging.getLogger().getEffectiveLevel() > logging.INFO
+    result = simulate_captures(settings, args.out, overwrite=args.overwrite, progress=not quiet)
+    rings = [p["n_board_rings"] for p in result.poses]
+    points = [p["n_board_points"] for p in result.poses]
+    print(
+        f"simulate: {len(result.poses)} captures ({settings.lidar}, {settings.camera}, range "
+        f"noise {settings.noise_m:.3f} m) in {result.out_dir} in {result.seconds:.1f} s; board "
+        f"rings {min(rings)}-{max(rings)}, board points {min(points)}-{max(points)}"
+    )
+    return 0

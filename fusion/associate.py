@@ -167,6 +167,15 @@ def fuse_boxes(
     u_sorted = uv[order_u, 0]
     fx = float(camera.K[1, 1])
 
+    # Rays of a box's left and right sides, in the reference frame, for the completion.
+    T_ref_cam = T_ref_lidar @ np.linalg.inv(T_cam_lidar)
+
+    def side_rays(box):
+        v_mid = (box[1] + box[3]) / 2
+        rays = camera.unproject(np.array([[box[0], v_mid], [box[2], v_mid]]))
+        rays = rays @ T_ref_cam[:3, :3].T
+        return T_ref_cam[:3, 3], rays[0], rays[1]
+
     parsed = [_box_tuple(b) for b in boxes]
     for box, _, _ in parsed:
         if not (np.isfinite(box).all() and box[2] > box[0] and box[3] > box[1]):
@@ -217,7 +226,12 @@ def fuse_boxes(
         if n:
             pts_obj = P[sel]
             center, distance = object_box(
-                pts_obj, class_prior(label), up_ref, ground_offset, settings.near_quantile
+                pts_obj,
+                class_prior(label),
+                up_ref,
+                ground_offset,
+                settings.near_quantile,
+                side_rays(box),
             )
             center = center.tolist()
         else:

@@ -71,6 +71,11 @@ DEFINITIONS = {
     "truth both have x and y: n, mean, median, rmse, max (metres)",
     "table_error_column": "the table's own error column: its detected convention and how many "
     "rows agree with the recomputed error",
+    "without_flagged_rows": "the error statistics again without the repeats of duplicate rows "
+    "(not those that may be chance) and without flipped_error_sign rows (left_out names "
+    "them); the main statistics keep all rows as given",
+    "best_by_distance": "per distance bin, the sensors ranked by mean |error| over the rows "
+    "as given",
 }
 
 
@@ -243,8 +248,24 @@ def sensor_summary(records: ConeRecords, settings: ConeBenchSettings) -> dict:
 # --------------------------------------------------------------------------- findings
 
 
-def _finding(kind: str, sensor: str | None, rows: list[str], detail: str) -> dict:
-    return {"kind": kind, "sensor": sensor, "rows": [str(r) for r in rows], "detail": detail}
+def _finding(
+    kind: str,
+    sensor: str | None,
+    rows: list[str],
+    detail: str,
+    index: Sequence[int] = (),
+    drop: Sequence[int] = (),
+) -> dict:
+    """A finding; ``_index`` (records it names) and ``_drop`` (records a cleaned statistic
+    leaves out) are internal and not written to the summary."""
+    return {
+        "kind": kind,
+        "sensor": sensor,
+        "rows": [str(r) for r in rows],
+        "detail": detail,
+        "_index": [int(i) for i in index],
+        "_drop": [int(i) for i in drop],
+    }
 
 
 def _key(values: np.ndarray) -> tuple:
@@ -312,14 +333,19 @@ def find_duplicate_rows(records: ConeRecords) -> list[dict]:
                 f"{_describe_rows(records, repeats)} repeat{'s' if len(repeats) == 1 else ''} "
                 f"{records.cone[first]!r} (line {records.line[first]}) in {what}"
             )
-            if sum(measured) / len(measured) <= 1.0 + 1e-9 and sensor is not None:
+            chance = sum(measured) / len(measured) <= 1.0 + 1e-9 and sensor is not None
+            if chance:
                 detail += (
                     ": with one measured number per row (a true distance and its error) such "
                     "repeats also happen by chance; check the source before dropping them"
                 )
             else:
                 detail += ": most likely the same measurement entered twice, so counted twice"
-            findings.append(_finding("duplicate_rows", sensor, names, detail + "."))
+            repeated_rows = [int(records.row[i]) for i in repeats]
+            drop = [] if chance else [i for i in members if int(records.row[i]) in repeated_rows]
+            findings.append(
+                _finding("duplicate_rows", sensor, names, detail + ".", index=members, drop=drop)
+            )
     return findings
 
 
@@ -361,7 +387,9 @@ def find_mirrored_axes(records: ConeRecords, settings: ConeBenchSettings) -> lis
                 f"{scope}{sensor} {axis} has the wrong sign: " + "; ".join(parts) + ". The range "
                 "is unaffected; the 2-D position errors of these rows are not."
             )
-            findings.append(_finding("mirrored_axis", sensor, records.cone[idx].tolist(), detail))
+            findings.append(
+                _finding("mirrored_axis", sensor, records.cone[idx].tolist(), detail, index=idx)
+            )
     return findings
 
 
@@ -520,7 +548,13 @@ def find_error_column_mismatches(
             "errors."
         )
         findings.append(
-            _finding("error_column_mismatch", sensor, records.cone[c["mismatch"]].tolist(), detail)
+            _finding(
+                "error_column_mismatch",
+                sensor,
+                records.cone[c["mismatch"]].tolist(),
+                detail,
+                index=c["mismatch"],
+            )
         )
     return findings
 
@@ -587,7 +621,16 @@ def find_flipped_error_signs(records: ConeRecords, settings: ConeBenchSettings) 
                 f"{values[np.argmax(counts)]:.2f} m: either the sign was entered wrongly or the "
                 "sensor locked onto the same wrong object; either way not a plain error sample."
             )
-        findings.append(_finding("flipped_error_sign", sensor, r.cone[sel].tolist(), detail))
+        findings.append(
+            _finding(
+                "flipped_error_sign",
+                sensor,
+                r.cone[sel].tolist(),
+                detail,
+                index=idx[sel],
+                drop=idx[sel],
+            )  # fmt: skip
+        )
     return findings
 
 
@@ -631,9 +674,14 @@ def benchmark_cones(
         for t in tables
         for s, h in t.error_columns.items()
     }
+    findings = find_problems(records, settings)
+    dropped = np.zeros(len(records), bool)
+    for f in findings:
+        dropped[f["_drop"]] = True
     sensors = {}
     for sensor in records.sensors:
-        summary = sensor_summary(records.select(records.sensor == sensor), settings)
+        mine = records.sensor == sensor
+        summary = sensor_summary(records.select(mine), settings)
         columns = [
             {
                 "source": source,
@@ -644,10 +692,16 @@ def benchmark_cones(
             if s == sensor
         ]
         summary["table_error_column"] = columns
+        kept = records.select(mine & ~dropped)
+        summary["without_flagged_rows"] = {
+            **error_statistics(range_errors_m(kept)),
+            "left_out": records.cone[mine & dropped].tolist(),
+        }
         sensors[sensor] = summary
     return {
         "sensors": sensors,
-        "findings": find_problems(records, settings),
+        "best_by_distance": best_by_distance(sensors),
+        "findings": [{k: v for k, v in f.items() if not k.startswith("_")} for f in findings],
         "tables": [
             {
                 "path": str(t.path),
@@ -666,16 +720,34 @@ def benchmark_cones(
     }
 
 
+def best_by_distance(sensors: dict) -> list[dict]:
+    """Per distance bin, the sensors ranked by mean |error| (sensors with no row there left
+    out): which sensor to trust at which distance, on the rows as given."""
+    out = []
+    names = list(sensors)
+    if not names:
+        return out
+    for k, b in enumerate(sensors[names[0]]["by_distance"]):
+        ranking = sorted(
+            (
+                {"sensor": name, "n": s["by_distance"][k]["n"],
+                 "mean_abs_error_m": s["by_distance"][k]["mean_abs_error_m"]}
+                for name, s in sensors.items()
+                if s["by_distance"][k]["n"]
+            ),
+            key=lambda item: item["mean_abs_error_m"],
+        )  # fmt: skip
+        out.append({"min_m": b["min_m"], "max_m": b["max_m"], "ranking": ranking})
+    return out
+
+
 def flagged_indices(records: ConeRecords, findings: Sequence[dict], kinds=FINDING_KINDS):
-    """(M,) bool: records named by a finding of the given kinds (its sensor, or any)."""
+    """(M,) bool: records named by the findings of the given kinds (row-level findings;
+    a whole-column ``implausible_column`` finding marks none)."""
     out = np.zeros(len(records), bool)
     for f in findings:
-        if f["kind"] not in kinds or f["kind"] == "implausible_column":
-            continue  # a whole-column finding would ring every point
-        mine = np.isin(records.cone, f["rows"])
-        if f["sensor"] is not None:
-            mine &= records.sensor == f["sensor"]
-        out |= mine
+        if f["kind"] in kinds:
+            out[f.get("_index", [])] = True
     return out
 
 
@@ -692,7 +764,9 @@ _MARKS = {
 _COLOURS = ("tab:orange", "tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:pink")
 
 
-def plot_errors_by_distance(records: ConeRecords, summary: dict):
+def plot_errors_by_distance(
+    records: ConeRecords, summary: dict, settings: ConeBenchSettings | None = None
+):
     """Figure: per sensor, |error| and signed error against true distance, with trends.
 
     Rows are sensors; flagged rows (see the findings) are ringed in red.
@@ -702,10 +776,8 @@ def plot_errors_by_distance(records: ConeRecords, summary: dict):
     fig, axes = plt.subplots(
         len(sensors), 2, figsize=(11, 3.4 * len(sensors)), squeeze=False, constrained_layout=True
     )
-    marks = [
-        (flagged_indices(records, summary["findings"], (kind,)), style)
-        for kind, style in _MARKS.items()
-    ]
+    findings = find_problems(records, settings or ConeBenchSettings())
+    marks = [(flagged_indices(records, findings, (kind,)), style) for kind, style in _MARKS.items()]
     for k, sensor in enumerate(sensors):
         mine = records.sensor == sensor
         r = records.select(mine)
@@ -743,7 +815,7 @@ def plot_errors_by_distance(records: ConeRecords, summary: dict):
     return fig
 
 
-def plot_top_view(records: ConeRecords, summary: dict):
+def plot_top_view(records: ConeRecords, summary: dict, settings: ConeBenchSettings | None = None):
     """Figure: top view of the truth and each sensor's measured position per cone.
 
     One panel per table with coordinates; x forward (up), y left (to the left). None when
@@ -758,7 +830,8 @@ def plot_top_view(records: ConeRecords, summary: dict):
     fig, axes = plt.subplots(
         1, len(sources), figsize=(7.5 * len(sources), 8.5), squeeze=False, constrained_layout=True
     )
-    flagged = flagged_indices(records, summary["findings"], kinds=("mirrored_axis",))
+    findings = find_problems(records, settings or ConeBenchSettings())
+    flagged = flagged_indices(records, findings, kinds=("mirrored_axis",))
     for ax, source in zip(axes[0], sources):
         here = has_xy & (records.source == source)
         _, first = np.unique(records.row[here], return_index=True)
@@ -793,7 +866,7 @@ def plot_top_view(records: ConeRecords, summary: dict):
         ax.set_xlabel("y (m, left +)")
         ax.set_ylabel("x (m, forward)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="lower right")
+        ax.legend(fontsize=8, loc="upper right", framealpha=0.9)
         ax.set_title(f"{Path(source).name}: truth and measurements", fontsize=10)
     return fig
 
@@ -829,9 +902,10 @@ def run_cone_bench(
     write_long_csv(out / "cones_long.csv", records)
     write_json(out / "settings.json", asdict(settings))
     if settings.figures:
-        save_figure(plot_errors_by_distance(records, summary), out / "errors_by_distance.png")
+        fig = plot_errors_by_distance(records, summary, settings)
+        save_figure(fig, out / "errors_by_distance.png")
         outputs.append("errors_by_distance.png")
-        fig = plot_top_view(records, summary)
+        fig = plot_top_view(records, summary, settings)
         if fig is not None:
             save_figure(fig, out / "top_view.png")
             outputs.append("top_view.png")

@@ -90,6 +90,15 @@ def format_table(summary: dict) -> str:
     ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     lines.append("(metres; error = measured - true distance; pos = 2-D position error)")
+    lines.append("mean |error| by true distance, best first:")
+    for b in summary.get("best_by_distance", []):
+        span = f"{b['min_m']:g}-{b['max_m']:g} m" if b["max_m"] is not None else (
+            f">= {b['min_m']:g} m"
+        )  # fmt: skip
+        ranking = "  ".join(
+            f"{r['sensor']} {r['mean_abs_error_m']:.3f} (n={r['n']})" for r in b["ranking"]
+        )
+        lines.append(f"  {span:>9}: {ranking or 'no rows'}")
     findings = summary["findings"]
     lines.append(f"findings: {len(findings)}")
     for item in findings:

@@ -71,6 +71,7 @@ def object_box(
     up: np.ndarray,
     ground_offset: float | None,
     quantile: float = 0.02,
+    side_rays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, float]:
     """Estimated 3-D box of an object from its visible (N, 3) points.
 
@@ -81,6 +82,9 @@ def object_box(
         ground_offset: ``g`` such that the ground is where ``p @ up == g`` (None: unknown).
         quantile: the visible extents are taken between these quantiles of the points, so
             that a stray return does not stretch the box.
+        side_rays: (origin, left ray, right ray) of the 2-D box's sides in the reference
+            frame: the completed box is slid (never off its visible points) to stay between
+            them, so an object occluded on one side is completed on that side.
     Returns:
         (centre (3,), range from the origin to the nearest point of the box): the same
         definitions as the KITTI ground truth (box centre, nearest point of the 3-D box).
@@ -103,6 +107,8 @@ def object_box(
     targets[length_axis] = prior.length_m
     targets[1 - length_axis] = prior.width_m
     full = [_extend(lo, hi, t) for (lo, hi), t in zip(spans, targets, strict=True)]
+    if side_rays is not None:
+        full = _fit_inside_rays(full, spans, axes, basis, side_rays)
     center_2d = np.array([(a + b) / 2 for a, b in full]) @ axes
     top = float(h.max())
     bottom = float(h.min()) if ground_offset is None else min(float(h.min()), ground_offset)
@@ -112,3 +118,29 @@ def object_box(
     # Nearest point of the box to the origin: per axis, the gap from 0 to the span.
     gaps = [max(lo, 0.0, -hi) for lo, hi in spans] + [max(bottom, 0.0, -top)]
     return center, float(np.linalg.norm(gaps))
+
+
+def _fit_inside_rays(full, spans, axes, basis, side_rays):
+    """Slide the completed rectangle along each axis, within what keeps the visible points
+    inside it, so that it lies between the two side rays of its 2-D box (ground plane)."""
+    origin, left, right = side_rays
+    o = np.array([origin @ basis[0], origin @ basis[1]]) @ axes.T
+    dirs = [np.array([d @ basis[0], d @ basis[1]]) @ axes.T for d in (left, right)]
+    # Inward normals of the two side lines (the frustum lies between them).
+    n_left = np.array([-dirs[0][1], dirs[0][0]])
+    n_right = np.array([dirs[1][1], -dirs[1][0]])
+    if n_left @ dirs[1] < 0:
+        n_left, n_right = -n_left, -n_right
+    full = [list(f) for f in full]
+    for axis in range(2):
+        corners = np.array([[a, b] for a in full[0] for b in full[1]]) - o
+        lo_shift = spans[axis][1] - full[axis][1]  # <= 0: keep the visible points inside
+        hi_shift = spans[axis][0] - full[axis][0]  # >= 0
+        shift = 0.0
+        for n in (n_left, n_right):
+            gap = (corners @ n).min()
+            if gap < 0 and abs(n[axis]) > 1e-6:
+                shift += -gap / n[axis]
+        shift = float(np.clip(shift, lo_shift, hi_shift))
+        full[axis] = [full[axis][0] + shift, full[axis][1] + shift]
+    return [tuple(f) for f in full]

@@ -231,14 +231,11 @@ class CameraModel:
             h = np.hstack([pix.reshape(-1, 2), np.ones((pix.shape[0], 1))]) @ k_inv.T
             return h[:, :2] / h[:, 2:3]
         else:
-            out = cv2.undistortPointsIter(
-                pix,
-                self.K,
-                self.D,
-                None,
-                None,
-                (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10),
-            )
+            criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+            if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4
+                out = cv2.undistortPointsIter(pix, self.K, self.D, np.eye(3), np.eye(3), criteria)
+            else:  # OpenCV 5: undistortPoints takes the criteria
+                out = cv2.undistortPoints(pix, self.K, self.D, None, np.eye(3), np.eye(3), criteria)
         return out.reshape(-1, 2)
 
     def unproject(self, uv: np.ndarray, depth: np.ndarray | float | None = None) -> np.ndarray:

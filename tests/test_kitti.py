@@ -1,0 +1,98 @@
+"""KITTI readers: calibration, labels, frames, raw folders, and their bad-input branches."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+from conftest import shared_path
+
+from lidarcam.datasets.kitti import (
+    KittiCalib,
+    KittiObject,
+    KittiRawCalib,
+    KittiRawFrames,
+    parse_label_line,
+    read_labels,
+)
+from lidarcam.errors import DataError
+from lidarcam.projection import project_points
+
+
+def test_sample_frames_and_chain(sample_kitti):
+    ds = KittiObject(sample_kitti.parent)  # the parent of training/ works too
+    assert ds.frames() == ["000114", "000134"]
+    calib = ds.calib("000134")
+    assert set(calib.P) == {0, 1, 2, 3}
+    assert abs(calib.stereo_baseline_m - 0.54) < 0.01
+    pts = ds.velodyne("000134")
+    image = ds.image("000134")
+    cam, _ = calib.camera(2, image.shape[1], image.shape[0])
+    proj = project_points(pts, calib.T_cam_velo(2), cam)
+    # The KITTI chain P2 . R0_rect . Tr_velo_to_cam, written out.
+    R0 = np.eye(4)
+    R0[:3, :3] = calib.R0_rect
+    h = np.hstack([pts[:, :3], np.ones((len(pts), 1))]) @ (calib.P[2] @ R0 @ calib.T_cam0_velo).T
+    np.testing.assert_allclose(proj.uv, h[proj.index, :2] / h[proj.index, 2:3], atol=1e-6)
+    assert len(proj) > 0.95 * len(pts)  # the bundled sweeps are cropped to the camera view
+
+
+def test_labels_keep_every_field_and_dontcare(sample_kitti):
+    labels = read_labels(sample_kitti / "label_2" / "000114.txt")
+    assert [lab.type for lab in labels].count("DontCare") == 2
+    car = labels[0]
+    assert car.type == "Car" and car.occluded == 0
+    assert car.box_xyxy == (589.01, 187.21, 668.42, 253.27)
+    assert car.dimensions_hwl == (1.36, 1.69, 3.38)
+    np.testing.assert_allclose(car.center_m, [0.35, 1.73 - 0.68, 17.14])
+    # Nearest point of the box: its rear face, 17.14 - 3.38 / 2 ahead (rotation_y = -pi/2).
+    assert abs(car.nearest_surface_distance_m() - np.hypot(17.14 - 1.69, 0.35 - 0.0)) < 0.05
+    assert parse_label_line("Car 0 0 0 1 2 3 4 1 1 1 0 0 5 0 0.9").score == 0.9
+
+
+def test_label_wrong_field_count(tmp_path):
+    (tmp_path / "l.txt").write_text("Car 0 0 0 1 2 3 4 1 1 1 0 0 5\n")
+    with pytest.raises(DataError, match=r"l\.txt:1: 14 fields, expected 15"):
+        read_labels(tmp_path / "l.txt")
+    (tmp_path / "m.txt").write_text("Car 0 0 zero 1 2 3 4 1 1 1 0 0 5 0\n")
+    with pytest.raises(DataError, match=r"m\.txt:1: non-numeric field"):
+        read_labels(tmp_path / "m.txt")
+
+
+def test_calib_missing_key(tmp_path, sample_kitti):
+    text = (sample_kitti / "calib" / "000134.txt").read_text()
+    kept = [line for line in text.splitlines() if not line.startswith("Tr_velo_to_cam")]
+    (tmp_path / "c.txt").write_text("\n".join(kept))
+    with pytest.raises(DataError, match=r"c\.txt: missing key 'Tr_velo_to_cam'"):
+        KittiCalib.from_file(tmp_path / "c.txt")
+    (tmp_path / "d.txt").write_text(text.replace("P2: ", "P2: 1 "))
+    with pytest.raises(DataError, match=r"d\.txt: P2 has 13 numbers, expected 12"):
+        KittiCalib.from_file(tmp_path / "d.txt")
+
+
+def test_not_a_kitti_folder(tmp_path):
+    with pytest.raises(DataError, match="not a KITTI object folder"):
+        KittiObject(tmp_path)
+
+
+def test_raw_day_calibration_and_sequence():
+    day = shared_path("data", "kitti_raw", "2011_09_26")
+    calib = KittiRawCalib.from_dir(day)
+    cam, _ = calib.camera(2)
+    assert (cam.width, cam.height) == (1242, 375)
+    frames = KittiRawFrames(day / "sequence_sfnd")
+    ids = frames.frames()
+    assert len(ids) == 10
+    pts = frames.velodyne(ids[0])
+    proj = project_points(pts, calib.T_cam_velo(2), cam)
+    assert 10000 < len(proj) < len(pts)
+
+
+def test_raw_missing_folder(tmp_path):
+    shutil.copytree(shared_path("data", "kitti_raw", "2011_09_26"), tmp_path / "day")
+    with pytest.raises(DataError, match=r"image_02/data: folder not found"):
+        KittiRawFrames(tmp_path / "day")
+    (tmp_path / "day" / "calib_velo_to_cam.txt").write_text("R: 1 0 0 0 1 0 0 0 1\n")
+    with pytest.raises(DataError, match=r"calib_velo_to_cam\.txt: missing key 'T'"):
+        KittiRawCalib.from_dir(tmp_path / "day")

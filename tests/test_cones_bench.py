@@ -222,6 +222,13 @@ def test_seed_tables_numbers_and_findings():
     )
     assert len(found[("flipped_error_sign", "ZED (appendix B)")]["rows"]) == 4
     assert ("error_column_mismatch", "Zed") not in found
+    # the cleaned statistics leave out the two repeated rows of appendix A, and the four
+    # wrong-sign rows of appendix B but not its chance repeats
+    assert lidar["without_flagged_rows"]["n"] == 17
+    assert lidar["without_flagged_rows"]["mean_abs_error_m"] == pytest.approx(0.0912, abs=1e-4)
+    assert summary["sensors"]["ZED (appendix B)"]["without_flagged_rows"]["n"] == 30
+    first_bin = summary["best_by_distance"][0]
+    assert [r["sensor"] for r in first_bin["ranking"]] == ["LiDAR", "Zed", "ZED (appendix B)"]
 
 
 def test_cli_writes_outputs_and_prints_table(tmp_path, rng, capsys):

@@ -53,6 +53,7 @@ _FIELD_WORDS = {
     "error": "error",
     "err": "error",
 }
+_NAME_HEADERS = ("cone", "cones", "name", "names", "id", "label")
 _TRUTH_WORDS = ("true", "truth", "actual", "ground truth", "reference", "tape")
 _UNIT = re.compile(r"\s*[\(\[]\s*m\s*[\)\]]\s*$", re.IGNORECASE)
 _COLUMN = re.compile(r"^(?P<prefix>.*?)[\s_]+(?P<field>x|y|distance|dist|range|error|err)$", re.I)
@@ -381,6 +382,9 @@ def _read_wide(cells: _Cells) -> ConeTable:
     name_column = None
     for j, h in enumerate(header):
         parsed = _field_of(h)
+        if h.lower() in _NAME_HEADERS and name_column is None:
+            name_column = j
+            continue
         if parsed is None or not parsed[0]:
             if j == 0:
                 name_column = 0

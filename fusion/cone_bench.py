@@ -562,6 +562,9 @@ def find_error_column_mismatches(
 def theil_sen(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """Robust line y = slope * x + intercept: median of pairwise slopes (Theil-Sen), and the
     intercept median(y) - slope * median(x). Needs two distinct x values."""
+    if x.size > 1500:  # bound the O(n^2) pairs: a seeded subset estimates the median well
+        keep = np.random.default_rng(0).choice(x.size, 1500, replace=False)
+        x, y = x[keep], y[keep]
     i, j = np.triu_indices(x.size, k=1)
     dx = x[j] - x[i]
     keep = dx != 0
@@ -678,6 +681,7 @@ def benchmark_cones(
     dropped = np.zeros(len(records), bool)
     for f in findings:
         dropped[f["_drop"]] = True
+    derived = {str(t.path) for t in tables if t.layout == "pairs"}
     sensors = {}
     for sensor in records.sensors:
         mine = records.sensor == sensor
@@ -687,6 +691,16 @@ def benchmark_cones(
                 "source": source,
                 "header": error_headers.get((sensor, source)),
                 **{k: c[k] for k in ("convention", "matching", "n", "tolerance_m")},
+            }
+            if source not in derived
+            else {
+                "source": source,
+                "header": error_headers.get((sensor, source)),
+                "convention": "signed, as its header says (the measured distance is derived "
+                "from it, so it cannot be checked)",
+                "matching": None,
+                "n": c["n"],
+                "tolerance_m": None,
             }
             for (s, source), c in conventions.items()
             if s == sensor

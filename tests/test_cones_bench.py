@@ -264,3 +264,14 @@ def test_run_without_figures(tmp_path, rng):
     path.write_text("\n".join([HEADER, *clean_rows(rng)]) + "\n")
     summary = run_cone_bench([path], tmp_path / "o", ConeBenchSettings(figures=False))
     assert summary["outputs"] == ["summary.json", "settings.json", "cones_long.csv"]
+
+
+def test_theil_sen_ignores_a_wild_point(rng):
+    from lidarcam.fusion.cone_bench import theil_sen
+
+    x = np.linspace(1, 20, 3000)
+    y = 0.3 * x - 1 + rng.normal(0, 0.05, x.size)
+    y[::10] += 50  # 10 % wild points
+    slope, intercept = theil_sen(x, y)
+    assert slope == pytest.approx(0.3, abs=0.02)
+    assert intercept == pytest.approx(-1, abs=0.3)

@@ -231,3 +231,10 @@ def test_unreadable_files(tmp_path):
         read_cone_table(bad)
     with pytest.raises(DataError, match="no cone table given"):
         read_cone_tables([])
+
+
+def test_name_column_anywhere_and_generated_names(tmp_path):
+    r = read_cone_table(write(tmp_path, "True Distance,Cone,Cam Distance\n2,a,2.1\n", "t.csv"))
+    assert r.records.cone.tolist() == ["a"]
+    r = read_cone_table(write(tmp_path, "True Distance,Cam Distance\n2,2.1\n3,3.2\n", "t.csv"))
+    assert r.records.cone.tolist() == ["line 2", "line 3"]

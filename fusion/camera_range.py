@@ -728,22 +728,19 @@ def _column_near_points(cam: _Cam2, u_px, v_px, depth_m, min_pixels: int) -> np.
     """Per image column of an object's pixels: the column's median depth (averaging the
     disparity noise over the rows) and, at that depth, the column's point nearest to the
     cam0_rect origin (its y clamped into the column's vertical extent). (C, 3) cam0_rect."""
-    order = np.argsort(u_px, kind="stable")
+    order = np.lexsort((depth_m, u_px))  # by column, then depth within the column
     u, v, z = u_px[order], v_px[order], depth_m[order]
     cols, first, count = np.unique(u, return_index=True, return_counts=True)
     keep = count >= min_pixels
-    out = []
-    o = cam.t_cam0_in_cam2
-    for c, i, k in zip(cols[keep], first[keep], count[keep]):
-        zc = float(np.median(z[i : i + k]))
-        xn, yn = cam.normalised(
-            np.array([c, c]), np.array([v[i : i + k].min(), v[i : i + k].max()])
-        )
-        y = float(np.clip(o[1], yn[0] * zc, yn[1] * zc))
-        out.append((xn[0] * zc, y, zc))
-    if not out:
+    if not keep.any():
         return np.zeros((0, 3))
-    return cam.to_cam0(np.array(out))
+    lo, hi = first + (count - 1) // 2, first + count // 2  # middle element(s): the median
+    zc = (0.5 * (z[lo] + z[hi]))[keep]
+    v_lo, v_hi = np.minimum.reduceat(v, first)[keep], np.maximum.reduceat(v, first)[keep]
+    xn, yn_lo = cam.normalised(cols[keep], v_lo)
+    _, yn_hi = cam.normalised(cols[keep], v_hi)
+    y = np.clip(cam.t_cam0_in_cam2[1], yn_lo * zc, yn_hi * zc)
+    return cam.to_cam0(np.column_stack([xn * zc, y, zc]))
 
 
 def stereo_ranges(

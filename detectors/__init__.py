@@ -1,1 +1,54 @@
-"""lidarcam.detectors: ONNX detector runtime and the label-file detector."""
+"""lidarcam.detectors: ONNX detector runtime and the label-file detector.
+
+Public API::
+
+    from lidarcam.detectors import load_detector, label_detections, Detection
+
+    det = load_detector("default")              # bundled NanoDet-m (COCO, Apache-2.0)
+    det = load_detector("yolov8n.onnx", conf=0.25, classes=["car", "person"])
+    for d in det(image_bgr):                    # (H, W, 3) uint8 BGR
+        print(d.label, d.score, d.box_xyxy)     # box in pixels of image_bgr
+
+    from lidarcam.detectors.evaluate import match_to_labels, summarise, KITTI_TO_COCO
+
+Layouts (recognised from output shapes): ultralytics YOLOv5, YOLOv8/YOLO11, end-to-end
+YOLOv10/YOLO26, YOLO-FastestV2, NanoDet, NanoDet-Plus. Wide images are tiled.
+"""
+
+from lidarcam.detectors.detection import Detection, detections_from_arrays, detections_to_arrays
+from lidarcam.detectors.evaluate import KITTI_TO_COCO, MatchResult, match_to_labels, summarise
+from lidarcam.detectors.labels import coco_names, label_detections, read_names_file
+from lidarcam.detectors.layouts import LAYOUTS, Layout, identify_layout
+from lidarcam.detectors.preprocess import PreprocessSpec
+from lidarcam.detectors.runtime import (
+    DEFAULT_MODEL,
+    Detector,
+    DetectorSettings,
+    load_detector,
+    resolve_model_path,
+)
+from lidarcam.detectors.tiling import TileSettings, plan_tiles
+
+__all__ = [
+    "DEFAULT_MODEL",
+    "KITTI_TO_COCO",
+    "LAYOUTS",
+    "Detection",
+    "Detector",
+    "DetectorSettings",
+    "Layout",
+    "MatchResult",
+    "PreprocessSpec",
+    "TileSettings",
+    "coco_names",
+    "detections_from_arrays",
+    "detections_to_arrays",
+    "identify_layout",
+    "label_detections",
+    "load_detector",
+    "match_to_labels",
+    "plan_tiles",
+    "read_names_file",
+    "resolve_model_path",
+    "summarise",
+]

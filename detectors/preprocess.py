@@ -1,0 +1,153 @@
+"""Image pre-processing for detector inputs and the exact map back to image pixels.
+
+Two families:
+
+- ``letterbox`` (ultralytics YOLO): keep the aspect ratio, resize so the image fits the
+  input, pad the rest with gray 114, RGB channel order, pixel values / 255.
+- ``stretch`` (NanoDet, YOLO-FastestV2): plain resize to the input size (aspect ratio not
+  kept), BGR channel order, per-channel mean/std normalisation.
+
+Box coordinates are edge coordinates (pixel ``i`` spans ``[i, i+1)``); a resize by factor
+``s`` maps edge coordinate ``x`` to ``x * s`` exactly, which is what OpenCV's resize does to
+the image content, so un-mapping is exact up to the network's own error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from lidarcam.errors import ConfigError, DataError
+
+RESIZE_MODES = ("letterbox", "stretch")
+CHANNEL_ORDERS = ("rgb", "bgr")
+
+
+@dataclass(frozen=True)
+class PreprocessSpec:
+    """How a model wants its input image.
+
+    Attributes:
+        resize: ``"letterbox"`` (keep aspect, pad) or ``"stretch"`` (plain resize).
+        channels: channel order of the input tensor, ``"rgb"`` or ``"bgr"``.
+        mean: per-channel value subtracted, in tensor channel order, 0..255 units.
+        std: per-channel divisor, in tensor channel order, 0..255 units (255 = "/255").
+        pad_value: gray level of letterbox padding (0..255).
+    """
+
+    resize: str = "letterbox"
+    channels: str = "rgb"
+    mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    std: tuple[float, float, float] = (255.0, 255.0, 255.0)
+    pad_value: int = 114
+
+    def __post_init__(self):
+        if self.resize not in RESIZE_MODES:
+            raise ConfigError(f"preprocess resize {self.resize!r}: expected one of {RESIZE_MODES}")
+        if self.channels not in CHANNEL_ORDERS:
+            raise ConfigError(
+                f"preprocess channels {self.channels!r}: expected one of {CHANNEL_ORDERS}"
+            )
+        if len(self.mean) != 3 or len(self.std) != 3 or min(self.std) <= 0:
+            raise ConfigError(
+                f"preprocess mean/std: expected 3 values each, std > 0; got {self.mean}, {self.std}"
+            )
+
+
+ULTRALYTICS = PreprocessSpec("letterbox", "rgb", (0.0, 0.0, 0.0), (255.0, 255.0, 255.0), 114)
+YOLO_FASTEST = PreprocessSpec("stretch", "bgr", (0.0, 0.0, 0.0), (255.0, 255.0, 255.0), 0)
+NANODET = PreprocessSpec("stretch", "bgr", (103.53, 116.28, 123.675), (57.375, 57.12, 58.395), 0)
+
+
+@dataclass(frozen=True)
+class ImageMap:
+    """Maps network-input pixels back to source-image pixels.
+
+    ``x_image = (x_input - pad_x) / scale_x + origin_x`` (same for y). ``origin`` is the
+    top-left corner of the crop (tile) in the full image.
+    """
+
+    scale_x: float
+    scale_y: float
+    pad_x: float = 0.0
+    pad_y: float = 0.0
+    origin_x: float = 0.0
+    origin_y: float = 0.0
+
+    def boxes_to_image(self, boxes_xyxy_input: np.ndarray) -> np.ndarray:
+        """(N, 4) boxes in input pixels -> (N, 4) float64 boxes in image pixels."""
+        b = np.asarray(boxes_xyxy_input, dtype=np.float64).reshape(-1, 4).copy()
+        b[:, [0, 2]] = (b[:, [0, 2]] - self.pad_x) / self.scale_x + self.origin_x
+        b[:, [1, 3]] = (b[:, [1, 3]] - self.pad_y) / self.scale_y + self.origin_y
+        return b
+
+
+def check_image(image_bgr, source: str = "image") -> np.ndarray:
+    """Validate a BGR uint8 (H, W, 3) image; raise DataError saying what was expected."""
+    if not isinstance(image_bgr, np.ndarray):
+        raise DataError(f"{source}: expected a numpy BGR image, got {type(image_bgr).__name__}")
+    if image_bgr.size == 0:
+        raise DataError(f"{source}: empty image (shape {image_bgr.shape})")
+    if image_bgr.ndim == 2 or (image_bgr.ndim == 3 and image_bgr.shape[2] == 1):
+        raise DataError(
+            f"{source}: grayscale image of shape {image_bgr.shape}; expected a 3-channel BGR "
+            "image (H, W, 3) (convert with cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))"
+        )
+    if image_bgr.ndim != 3 or image_bgr.shape[2] != 3:
+        raise DataError(
+            f"{source}: image of shape {image_bgr.shape}; expected a 3-channel BGR image "
+            "(H, W, 3) (drop alpha with cv2.cvtColor(img, cv2.COLOR_BGRA2BGR))"
+        )
+    if image_bgr.dtype != np.uint8:
+        raise DataError(f"{source}: image dtype {image_bgr.dtype}; expected uint8")
+    return image_bgr
+
+
+def letterbox_geometry(image_hw: tuple[int, int], input_hw: tuple[int, int]):
+    """(new_h, new_w, top, left) of ultralytics' letterbox (centred, ``auto=False``)."""
+    h, w = image_hw
+    H, W = input_hw
+    r = min(H / h, W / w)
+    new_w, new_h = int(round(w * r)), int(round(h * r))
+    left = int(round((W - new_w) / 2 - 0.1))
+    top = int(round((H - new_h) / 2 - 0.1))
+    return new_h, new_w, top, left
+
+
+def preprocess(
+    image_bgr: np.ndarray,
+    input_hw: tuple[int, int],
+    spec: PreprocessSpec,
+    origin_xy: tuple[float, float] = (0.0, 0.0),
+) -> tuple[np.ndarray, ImageMap]:
+    """One image (or tile) -> ((3, H, W) float32 tensor, ImageMap back to the full image).
+
+    Args:
+        image_bgr: (h, w, 3) uint8 BGR image or crop.
+        input_hw: network input (H, W) in pixels.
+        spec: the model family's :class:`PreprocessSpec`.
+        origin_xy: top-left of this crop in the full image (pixels), for tiles.
+    """
+    h, w = image_bgr.shape[:2]
+    H, W = input_hw
+    if spec.resize == "letterbox":
+        new_h, new_w, top, left = letterbox_geometry((h, w), (H, W))
+        resized = image_bgr
+        if (new_h, new_w) != (h, w):
+            resized = cv2.resize(image_bgr, (new_w, new_h), interpolation=cv2.INTER_LINEAR)
+        canvas = np.full((H, W, 3), spec.pad_value, dtype=np.uint8)
+        canvas[top : top + new_h, left : left + new_w] = resized
+        image_map = ImageMap(new_w / w, new_h / h, left, top, *origin_xy)
+    else:
+        canvas = image_bgr
+        if (h, w) != (H, W):
+            canvas = cv2.resize(image_bgr, (W, H), interpolation=cv2.INTER_LINEAR)
+        image_map = ImageMap(W / w, H / h, 0.0, 0.0, *origin_xy)
+    if spec.channels == "rgb":
+        canvas = canvas[:, :, ::-1]
+    mean = np.asarray(spec.mean, dtype=np.float32)
+    inv_std = 1.0 / np.asarray(spec.std, dtype=np.float32)
+    tensor = (canvas.astype(np.float32) - mean) * inv_std
+    return np.ascontiguousarray(tensor.transpose(2, 0, 1)), image_map

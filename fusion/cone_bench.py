@@ -809,7 +809,8 @@ def plot_errors_by_distance(
             trend = linear_trend(t, values)
             if trend:
                 ax.plot(grid, trend[0] * grid + trend[1], color="k", lw=1, ls="--",
-                        label=f"least-squares fit: {trend[0]:.3f} d {trend[1]:+.2f} m")  # fmt: skip
+                        label=f"least-squares fit: {trend[0]:.3f} x d "
+                        f"{'-' if trend[1] < 0 else '+'} {abs(trend[1]):.2f} m")  # fmt: skip
             if j == 1:
                 ax.axhline(0, color="0.6", lw=0.8)
             ax.set_xlim(0, grid[-1])
@@ -825,7 +826,9 @@ def plot_errors_by_distance(
         axes[k, 1].set_title(
             f"{sensor}: bias {stats['bias_m']:+.2f} m, RMSE {stats['rmse_m']:.2f} m", fontsize=10
         )
-    fig.suptitle("Range error against tape-measured distance (error = measured - true)")
+    fig.suptitle(
+        "Range error against tape-measured distance (error = measured - true; all rows as given)"
+    )
     return fig
 
 

@@ -305,7 +305,7 @@ def rows_to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def error_figure(rows: list[dict], path, title: str = "LiDAR distance error vs true distance"):
+def error_figure(rows: list[dict], path, title: str = "Distance error vs true distance"):
     """Scatter of signed distance error against true distance per class (+ camera if any)."""
     from lidarcam.figures import pyplot
     from lidarcam.io import save_figure

@@ -175,13 +175,13 @@ class StereoSettings:
         log_bin: histogram bin width in log-depth (0.04 = 4 % of the depth).
         min_cluster_share: depth clusters with at least this share of the valid core pixels
             are candidates for the object (none: the largest cluster).
-        cluster_rule: which candidate is the object: ``"largest"`` (the depth mode: a box
-            drawn around an object is mostly that object), ``"nearest"`` (thin objects in
-            front of a busy background), or ``"prior"`` (the one closest to the
-            class-height depth ``f H / box height``; wrong when an occluder hides the bottom
-            of the object, as the box is then too short; nearest for unknown classes or boxes
-            cut at the top/bottom border). On the KITTI stereo frame, largest did best (see
-            ``scripts/bench_camera_range.py``).
+        cluster_rule: which candidate is the object: ``"prior"`` (the one whose depth is
+            closest to the class-height depth ``f H / box height``: tells an occluded car from
+            the occluder filling part of its box; falls back to nearest for unknown classes or
+            boxes cut at the top/bottom border; can pick the background when an occluder hides
+            the object's bottom so the box is too short), ``"largest"`` (the depth mode), or
+            ``"nearest"``. On the KITTI stereo frame, "prior" agreed best with the LiDAR
+            fusion estimate (see ``scripts/bench_camera_range.py``).
         near_percentile: ``distance_m`` is this percentile of the ranges of the object's
             per-column nearest points (each column at its median depth, which averages the
             disparity noise): the nearest visible surface, robust to stray pixels.
@@ -210,7 +210,7 @@ class StereoSettings:
     min_valid_share: float = 0.2
     log_bin: float = 0.04
     min_cluster_share: float = 0.2
-    cluster_rule: str = "largest"
+    cluster_rule: str = "prior"
     near_percentile: float = 10.0
     min_column_pixels: int = 3
     min_reliable_disparity_px: float = 4.0

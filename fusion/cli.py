@@ -191,9 +191,9 @@ def run_bench_kitti(args) -> int:
     )
     camera_range = None
     if args.camera_range:
-        from lidarcam.fusion.camera_bench import camera_range_source
+        from lidarcam.fusion.camera_range import kitti_camera_range_source
 
-        camera_range = camera_range_source(args.camera_range)
+        camera_range = kitti_camera_range_source(args.camera_range)
     bench = run_kitti_bench(
         args.kitti,
         detector if detector is not None else "labels",

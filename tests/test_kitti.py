@@ -96,3 +96,26 @@ def test_raw_missing_folder(tmp_path):
     (tmp_path / "day" / "calib_velo_to_cam.txt").write_text("R: 1 0 0 0 1 0 0 0 1\n")
     with pytest.raises(DataError, match=r"calib_velo_to_cam\.txt: missing key 'T'"):
         KittiRawCalib.from_dir(tmp_path / "day")
+
+
+def test_full_raw_drive_through_pykitti(tmp_path):
+    from lidarcam.datasets.kitti import load_raw_drive
+
+    day = shared_path("data", "kitti_raw", "2011_09_26")
+    drive = tmp_path / "2011_09_26" / "2011_09_26_drive_0001_sync"
+    drive.mkdir(parents=True)
+    for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt", "calib_imu_to_velo.txt"):
+        shutil.copy(day / name, drive.parent / name)
+    for kind in ("image_02", "velodyne_points"):
+        shutil.copytree(day / "sequence_sfnd" / kind, drive / kind)
+    (drive / "oxts").mkdir()
+    stamps = (day / "drive_0001_timestamps" / "oxts_timestamps.txt").read_text().splitlines()
+    (drive / "oxts" / "timestamps.txt").write_text("\n".join(stamps[:10]) + "\n")
+    data = load_raw_drive(tmp_path, "2011_09_26", "0001")
+    assert len(data.velo_files) == 10
+    ours = KittiRawCalib.from_dir(day)
+    # pykitti keeps only the x part of P_rect_02's translation; ours is K^-1 P[:, 3] (exact),
+    # a few millimetres apart.
+    np.testing.assert_allclose(data.calib.T_cam2_velo, ours.T_cam_velo(2), atol=5e-3)
+    with pytest.raises(DataError, match="drive_0002_sync: KITTI raw drive folder not found"):
+        load_raw_drive(tmp_path, "2011_09_26", "0002")

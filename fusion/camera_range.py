@@ -168,6 +168,8 @@ class StereoSettings:
         wls: post-filter with the ximgproc WLS filter (left-right consistency + edge-aware
             fill; uses a second, right-to-left match).
         wls_lambda, wls_sigma_color: WLS smoothness and colour sensitivity.
+        disparity_offset_px: added to every valid disparity (a rig's constant disparity
+            bias, e.g. measured against LiDAR; 0 = none).
         core_fraction: (x, y) central fraction of the box used (rejects the box's rim,
             where background shows).
         min_pixels: fewer valid core pixels than this: no estimate.
@@ -205,6 +207,7 @@ class StereoSettings:
     wls: bool = False
     wls_lambda: float = 8000.0
     wls_sigma_color: float = 1.5
+    disparity_offset_px: float = 0.0
     core_fraction: tuple[float, float] = (0.6, 0.6)
     min_pixels: int = 20
     min_valid_share: float = 0.2
@@ -647,6 +650,9 @@ def stereo_disparity(
     if settings.min_disparity <= 0:
         invalid |= raw <= 0
     disparity[invalid] = np.nan
+    if settings.disparity_offset_px:
+        disparity += np.float32(settings.disparity_offset_px)
+        disparity[disparity <= 0] = np.nan
     return disparity
 
 

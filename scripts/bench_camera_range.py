@@ -205,6 +205,27 @@ def lidar_box_reference(proj, cam0_from_cam2_t, box, label, fy, settings: Stereo
     }
 
 
+def lidar_fusion_reference(kitti, frame, boxes, labels) -> list[dict | None]:
+    """The LiDAR fusion estimate (lidarcam.fusion.kitti.fuse_kitti_frame, default settings)
+    for the same boxes: distance_m, center_m, reliable, reason; None entries if unavailable."""
+    try:
+        from lidarcam.fusion.kitti import fuse_kitti_frame
+    except ImportError as exc:  # the fusion part is optional for this benchmark
+        log.warning("LiDAR fusion not available (%s): no fusion reference", exc)
+        return [None] * len(boxes)
+    fused = fuse_kitti_frame(kitti, frame, [(*b, lab) for b, lab in zip(boxes, labels)])
+    return [
+        {
+            "distance_m": o.distance_m,
+            "center_m": o.center_m,
+            "n_points": o.n_points,
+            "reliable": o.reliable,
+            "reason": o.reason,
+        }
+        for o in fused.result.objects
+    ]
+
+
 def dense_check(disparity, calib, proj, smooth_only: bool = False) -> dict:
     """Stereo depth at every projected LiDAR point vs the LiDAR depth, by LiDAR-depth bin.
     ``smooth_only``: only points whose 5x5 disparity neighbourhood is complete and spans
@@ -258,7 +279,8 @@ def run_stereo(root: Path, frame: str, out_dir: Path, base: StereoSettings, repe
         "wls": replace(base, wls=True),
         "grey_sgbm": replace(base, grayscale=True, mode="sgbm"),
         "rule_nearest": replace(base, cluster_rule="nearest"),
-        "rule_prior": replace(base, cluster_rule="prior"),
+        "rule_largest": replace(base, cluster_rule="largest"),
+        "num_disp_192": replace(base, num_disparities=192),
     }
     out: dict = {"frame": frame, "variants": {}}
     names = [b[0] for b in STEREO_BOXES]
@@ -268,6 +290,9 @@ def run_stereo(root: Path, frame: str, out_dir: Path, base: StereoSettings, repe
         lidar_box_reference(proj, t_cam0_in_cam2, b, lab, camera.K[1, 1], base)
         for b, lab in zip(boxes, labels)
     ]
+    fusion = lidar_fusion_reference(kitti, frame, boxes, labels)
+    for ref, fused in zip(refs, fusion):
+        ref["fusion"] = fused
     for key, settings in variants.items():
         times, cpu = [], []
         for _ in range(repeat if key == "default" else 1):
@@ -285,13 +310,23 @@ def run_stereo(root: Path, frame: str, out_dir: Path, base: StereoSettings, repe
                 row["depth_minus_lidar_median_m"] = est.depth_m - ref["median_depth_m"]
                 row["depth_minus_lidar_cluster_m"] = est.depth_m - ref["cluster_median_depth_m"]
                 row["distance_minus_lidar_near_m"] = est.distance_m - ref["cluster_near_range_m"]
+            fused = ref.get("fusion") or {}
+            if est.distance_m is not None and fused.get("distance_m") is not None:
+                row["distance_minus_fusion_m"] = est.distance_m - fused["distance_m"]
+                row["center_minus_fusion_m"] = float(
+                    np.linalg.norm(np.asarray(est.center_m) - np.asarray(fused["center_m"]))
+                )
             per_box.append(row)
         diffs = [
             abs(r["depth_minus_lidar_median_m"])
             for r in per_box
             if "lidar" in r and "depth_minus_lidar_median_m" in r
         ]
+        fdiffs = [
+            abs(r["distance_minus_fusion_m"]) for r in per_box if "distance_minus_fusion_m" in r
+        ]
         out["variants"][key] = {
+            "median_abs_distance_minus_fusion_m": float(np.median(fdiffs)) if fdiffs else None,
             "settings": settings,
             "disparity_s": float(np.median(times)),
             "disparity_s_all": times,
@@ -305,10 +340,36 @@ def run_stereo(root: Path, frame: str, out_dir: Path, base: StereoSettings, repe
         }
         if key == "default":
             save_stereo_figures(out_dir, left, disparity, calib, proj, per_box)
+    # a constant disparity offset fitted on this same frame (in-sample: optimistic), from the
+    # default run's dense check over 10-40 m
+    dense = out["variants"]["default"]["dense"]
+    offsets = [dense[b]["median_disparity_diff_px"] for b in ("10-20m", "20-40m")]
+    fitted = -float(np.mean(offsets))
+    settings = replace(base, disparity_offset_px=round(fitted, 2))
+    disparity = stereo_disparity(left, right, settings)
+    estimates = stereo_ranges(disparity, calib, boxes, labels, settings)
+    out["fitted_offset"] = {
+        "disparity_offset_px": settings.disparity_offset_px,
+        "note": "fitted on this frame's LiDAR (in-sample); shows what a rig bias costs",
+        "boxes": [_offset_row(n, e, r) for n, e, r in zip(names, estimates, refs)],
+        "dense": dense_check(disparity, calib, proj),
+    }
     out["lidar_points_in_image"] = len(proj)
     out["opencv_threads"] = cv2.getNumThreads()
     out["load_average_1min"] = os.getloadavg()[0]
     return out
+
+
+def _offset_row(name, est, ref) -> dict:
+    fused = ref.get("fusion") or {}
+    row = {"name": name, "distance_m": est.distance_m, "depth_m": est.depth_m}
+    row["distance_minus_fusion_m"] = None
+    row["depth_minus_lidar_median_m"] = None
+    if est.distance_m is not None and fused.get("distance_m") is not None:
+        row["distance_minus_fusion_m"] = est.distance_m - fused["distance_m"]
+    if est.depth_m is not None and ref.get("n_points"):
+        row["depth_minus_lidar_median_m"] = est.depth_m - ref["median_depth_m"]
+    return row
 
 
 def save_stereo_figures(out_dir, left, disparity, calib, proj, per_box) -> None:
@@ -418,11 +479,13 @@ def print_stereo(report: dict) -> None:
             f"{', '.join(f'{t:.3f}' for t in v['disparity_s_all'])}; "
             f"CPU {v['disparity_cpu_s']:.3f} s),"
             f" boxes {v['boxes_s'] * 1000:.1f} ms, valid {v['valid_share']:.0%}, median "
-            f"|stereo - LiDAR median depth| {v['median_abs_depth_minus_lidar_median_m']:.2f} m"
+            f"|stereo - LiDAR median depth| {v['median_abs_depth_minus_lidar_median_m']:.2f} m,"
+            f" |stereo - fusion distance| {v['median_abs_distance_minus_fusion_m']:.2f} m"
         )
         print(
             f"  {'box':31} {'st_depth':>8} {'li_med':>7} {'li_clu':>7} {'st-li':>6} "
-            f"{'st_dist':>7} {'li_near':>7} {'d-d':>6} {'px':>6} {'rel':>4}"
+            f"{'st_dist':>7} {'li_near':>7} {'d-d':>6} {'fusion':>7} {'st-fu':>6} {'px':>6} "
+            f"{'rel':>4}"
         )
         for r in v["boxes"]:
             li = r["lidar"]
@@ -435,6 +498,8 @@ def print_stereo(report: dict) -> None:
                 f"{g(li.get('cluster_median_depth_m'))} "
                 f"{g(r.get('depth_minus_lidar_median_m'))} {g(r['distance_m'])} "
                 f"{g(li.get('cluster_near_range_m'))} {g(r.get('distance_minus_lidar_near_m'))}"
+                f" {g((li.get('fusion') or {}).get('distance_m'))}"
+                f" {g(r.get('distance_minus_fusion_m'))}"
                 f" {r['n_pixels']:6d} {'y' if r['reliable'] else 'n':>4}"
             )
         print(
@@ -453,6 +518,24 @@ def print_stereo(report: dict) -> None:
                 f"{s['median_diff_m']:7.2f} {s['median_abs_disparity_diff_px']:9.2f} "
                 f"{s['median_disparity_diff_px']:9.2f}"
             )
+
+
+def print_offset(report: dict) -> None:
+    fo = report["fitted_offset"]
+    print(f"\n[fitted disparity offset {fo['disparity_offset_px']:+.2f} px, IN-SAMPLE]")
+    for b in fo["boxes"]:
+        a, c = b["distance_minus_fusion_m"], b["depth_minus_lidar_median_m"]
+        a = "-" if a is None else f"{a:+.2f}"
+        c = "-" if c is None else f"{c:+.2f}"
+        print(
+            f"  {b['name']:31} distance {b['distance_m']:7.2f}  st-fusion {a}  "
+            f"depth-LiDAR median {c}"
+        )
+    for name, s in fo["dense"].items():
+        print(
+            f"  dense {name:8} med|dz| {s['median_abs_diff_m']:.2f} p90 {s['p90_abs_diff_m']:.2f}"
+            f" med dz {s['median_diff_m']:+.2f}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -480,6 +563,7 @@ def main(argv: list[str] | None = None) -> int:
             args.kitti_stereo, args.stereo_frame, args.out, StereoSettings(), max(args.repeat, 1)
         )
         print_stereo(report["stereo"])
+        print_offset(report["stereo"])
     path = write_json(args.out / "camera_range_report.json", to_serialisable(report))
     print(f"\nreport: {path}")
     return 0

@@ -66,18 +66,18 @@ class ClassSize:
     height_sd_m: float
 
 
-# KITTI training-set means per class (the values used across the KITTI 3-D literature), with
-# COCO names mapped to the nearest KITTI class or given their own typical size.
+# KITTI training-set class means (height, width, length; the table Frustum PointNets and
+# most KITTI 3-D work use, rounded to cm), then COCO names without a KITTI twin.
 DEFAULT_CLASS_SIZES: tuple[tuple[str, ClassSize], ...] = (
     ("car", ClassSize(1.53, 1.63, 3.88, 0.10)),
-    ("van", ClassSize(2.21, 1.90, 5.08, 0.20)),
-    ("truck", ClassSize(3.25, 2.59, 10.11, 0.45)),
+    ("van", ClassSize(2.21, 1.90, 5.07, 0.20)),
+    ("truck", ClassSize(3.25, 2.59, 10.14, 0.45)),
     ("pedestrian", ClassSize(1.76, 0.66, 0.84, 0.10)),
-    ("person_sitting", ClassSize(1.27, 0.59, 0.80, 0.12)),
+    ("person_sitting", ClassSize(1.27, 0.60, 0.80, 0.12)),
     ("cyclist", ClassSize(1.74, 0.60, 1.76, 0.10)),
-    ("tram", ClassSize(3.53, 2.54, 16.09, 0.20)),
-    ("misc", ClassSize(1.91, 1.51, 3.58, 0.60)),
-    # COCO
+    ("tram", ClassSize(3.53, 2.53, 16.17, 0.20)),
+    ("misc", ClassSize(1.92, 1.54, 3.64, 0.60)),
+    # COCO (guesses of typical sizes, not measured here)
     ("person", ClassSize(1.76, 0.66, 0.84, 0.12)),
     ("bicycle", ClassSize(1.10, 0.60, 1.76, 0.12)),  # the bicycle alone, no rider
     ("motorcycle", ClassSize(1.25, 0.80, 2.10, 0.15)),

@@ -98,11 +98,13 @@ def leave_one_out(
     camera: CameraModel,
     board,
     settings=None,
+    sigmas: dict | None = None,
 ) -> dict[int, CaptureError]:
     """Errors of each used capture under an extrinsic fitted without it.
 
-    Each refit starts from the full solution ``T_cam_lidar`` (cheap: a few iterations) and
-    keeps the full fit's residual weights.
+    Each refit starts from the full solution ``T_cam_lidar`` and keeps the full fit's
+    residual weights (``sigmas``): Gauss-Newton steps without the capture's residuals, see
+    :func:`~lidarcam.calibration.extrinsic.leave_one_out_transforms`.
 
     Args:
         captures: the ``extrinsic.CaptureFeatures`` of every capture.
@@ -110,14 +112,13 @@ def leave_one_out(
     Returns:
         {capture index: CaptureError under the leave-one-out extrinsic}.
     """
-    from .extrinsic import SolverSettings, refine_extrinsic
+    from .extrinsic import leave_one_out_transforms
 
-    settings = settings or SolverSettings()
     out: dict[int, CaptureError] = {}
     if len(used) < 4:  # leaving one out would leave fewer than 3 boards
         return out
-    for i in used:
-        rest = [captures[j] for j in used if j != i]
-        T_loo, _ = refine_extrinsic(rest, T_cam_lidar, camera, board, settings, quick=True)
+    fitted = [captures[j] for j in used]
+    transforms = leave_one_out_transforms(fitted, T_cam_lidar, camera, board, settings, sigmas)
+    for i, T_loo in zip(used, transforms):
         out[i] = capture_error(T_loo, captures[i].image, captures[i].lidar, camera)
     return out

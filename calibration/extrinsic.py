@@ -452,6 +452,81 @@ def refine_extrinsic(
     return T, {"covariance": cov, "sigmas": sig, "reduced_chi2": chi2, "n_residuals": m}
 
 
+def _rows_capture(prob: _Problem, raw: dict) -> np.ndarray:
+    """Capture index of every whitened residual row (same order as :func:`_whiten`)."""
+    parts = []
+    for k in TERMS:
+        if k not in raw:
+            continue
+        cap = prob.capture_of["corner" if k == "pixel" else k]
+        parts.append(np.repeat(cap, raw[k].size // max(cap.size, 1)))
+    return np.concatenate(parts)
+
+
+def leave_one_out_transforms(
+    captures: Sequence[CaptureFeatures],
+    T_cam_lidar: np.ndarray,
+    camera: CameraModel,
+    board: Board,
+    settings: SolverSettings | None = None,
+    sigmas: dict | None = None,
+    steps: int = 2,
+) -> list[np.ndarray]:
+    """``T_cam_lidar`` refitted without each capture in turn (list aligned with captures).
+
+    Warm-started from the full solution: Gauss-Newton steps (``steps``) on the robust-
+    weighted, whitened problem with capture i's rows removed, the Jacobian of the full fit
+    reused (exact for a linear problem; the fit is nearly linear this close to the optimum).
+    """
+    s = settings or SolverSettings()
+    sig = sigmas or {
+        "plane": s.point_sigma_m,
+        "edge": s.edge_sigma_m,
+        "corner": s.corner_sigma_m,
+        "pixel": s.pixel_sigma_px,
+    }
+    prob = _build(captures, T_cam_lidar, board, camera, s)
+
+    def jac_res(T):
+        raw = _raw_residuals(np.zeros(6), T, prob, camera, s)
+        r0 = _whiten(raw, sig)
+        J = np.empty((r0.size, 6))
+        for j in range(6):
+            dx = np.zeros(6)
+            dx[j] = 1e-6
+            rp = _whiten(_raw_residuals(dx, T, prob, camera, s), sig)
+            rm = _whiten(_raw_residuals(-dx, T, prob, camera, s), sig)
+            J[:, j] = (rp - rm) / 2e-6
+        w = np.sqrt(_loss_weights((r0 / s.f_scale) ** 2, s.loss))
+        return J * w[:, None], r0 * w, _rows_capture(prob, raw)
+
+    Jw, rw, rows = jac_res(T_cam_lidar)
+    H = Jw.T @ Jw
+    g = Jw.T @ rw
+    out = []
+    for k in range(len(captures)):
+        m = rows == k
+        Hk = H - Jw[m].T @ Jw[m]
+        gk = g - Jw[m].T @ rw[m]
+        T = T_cam_lidar
+        for step in range(steps):
+            try:
+                dx = -np.linalg.solve(Hk, gk)
+            except np.linalg.LinAlgError:
+                break
+            R, t = _pose(dx, T)
+            T = make_transform(R, t)
+            if step + 1 < steps:  # re-linearise this capture's removal at the new point
+                raw = _raw_residuals(np.zeros(6), T, prob, camera, s)
+                r0 = _whiten(raw, sig)
+                w = np.sqrt(_loss_weights((r0 / s.f_scale) ** 2, s.loss))
+                keep = ~m
+                # Jacobian kept from the full fit; only the residuals are updated
+                gk = Jw[keep].T @ (r0 * w)[keep]
+        out.append(T)
+    return out
+
+
 def solve_planes_reference(
     points_lidar: Sequence[np.ndarray],
     T_cam_board: Sequence[np.ndarray],

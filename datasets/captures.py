@@ -56,7 +56,7 @@ def file_number(path: str | os.PathLike) -> int | None:
 
 
 def family(path: str | os.PathLike) -> str:
-    """The file name with its number replaced by ``#`` (``pose12_full.pcd`` -> ``pose#_full.pcd``)."""
+    """The file name with its number replaced by ``#``: pose12_full.pcd -> pose#_full.pcd."""
     name = Path(path).name
     stem = Path(path).stem
     match = _NUMBER.search(stem)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from lidarcam.calibration.board import Board
 from lidarcam.calibration.capture_errors import capture_error, leave_one_out, match_corners
 from lidarcam.calibration.extrinsic import (
@@ -15,7 +16,6 @@ from lidarcam.calibration.extrinsic import (
     solve_planes_reference,
 )
 from lidarcam.calibration.features import ImageBoard, LidarBoard
-
 from lidarcam.camera import CameraModel
 from lidarcam.errors import CalibrationError, ConfigError
 from lidarcam.geometry import (

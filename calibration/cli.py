@@ -1,0 +1,119 @@
+"""``lidarcam calibrate``: checkerboard captures -> ``extrinsics.yaml``, ``report.json``,
+figures."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+def add_calibrate(subparsers) -> None:
+    p = subparsers.add_parser(
+        "calibrate",
+        help="LiDAR-to-camera extrinsic from checkerboard captures",
+        description=(
+            "Calibrate the LiDAR-to-camera extrinsic from image + point-cloud pairs of a "
+            "checkerboard, paired by the number in the file names (pose12.png <-> "
+            "pose12_full.pcd). Writes OUT/extrinsics.yaml, OUT/report.json (per-capture "
+            "translation / rotation / reprojection errors, leave-one-out errors, rejected "
+            "captures with reasons) and figures."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--folder",
+        type=Path,
+        help="capture folder: images/, clouds/ (or pcd/), "
+        "camera.yaml, board.yaml; the other options override its parts",
+    )
+    p.add_argument("--images", help="image directory, glob or file")
+    p.add_argument("--clouds", help="cloud directory or glob (e.g. 'pcd/*_full.pcd')")
+    p.add_argument("--camera", type=Path, help="camera.yaml (ROS camera_info or OpenCV YAML)")
+    p.add_argument("--board", type=Path, help="board.yaml")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--export", default="", help="comma list of extra exports: kitti, ros")
+    p.add_argument("--no-figures", action="store_true", help="skip the charts")
+    p.add_argument("--no-overlays", action="store_true", help="skip the per-image overlays")
+    p.add_argument("--no-loo", action="store_true", help="skip leave-one-out errors")
+    p.add_argument(
+        "--no-reject",
+        action="store_true",
+        help="keep captures that are inconsistent with the others",
+    )
+    p.add_argument("--min-captures", type=int, default=3, help="usable captures required")
+    p.set_defaults(func=run_calibrate)
+
+
+def run_calibrate(args) -> int:
+    from dataclasses import replace
+
+    from lidarcam.errors import ConfigError
+
+    from .pipeline import CalibrationSettings, calibrate
+
+    images, clouds, camera, board = args.images, args.clouds, args.camera, args.board
+    if args.folder is not None:
+        from lidarcam.datasets.captures import find_capture_folder
+
+        folder = find_capture_folder(args.folder)
+        images = images or folder.images
+        clouds = clouds or folder.clouds
+        camera = camera or folder.camera
+        board = board or folder.board
+    missing = [
+        n
+        for n, v in (
+            ("--images", images),
+            ("--clouds", clouds),
+            ("--camera", camera),
+            ("--board", board),
+        )
+        if v is None
+    ]
+    if missing:
+        raise ConfigError(f"missing {', '.join(missing)} (or give --folder)")
+    exports = {e.strip().lower() for e in args.export.split(",") if e.strip()}
+    unknown = exports - {"kitti", "ros"}
+    if unknown:
+        raise ConfigError(f"--export: unknown {sorted(unknown)}, expected kitti and/or ros")
+    settings = CalibrationSettings(
+        leave_one_out=not args.no_loo,
+        figures=not args.no_figures,
+        overlays=not args.no_overlays,
+        export_kitti="kitti" in exports,
+        export_ros="ros" in exports,
+    )
+    solver = replace(
+        settings.solver, reject_outliers=not args.no_reject, min_captures=args.min_captures
+    )
+    settings = replace(settings, solver=solver)
+    result = calibrate(images, clouds, camera, board, args.out, settings)
+    rep = result.report
+    mean = rep["mean"]
+
+    def fmt(v, mult=1.0, unit=""):
+        return "n/a" if v is None else f"{v * mult:.2f}{unit}"
+
+    print(f"used {rep['n_used']} of {rep['n_captures']} captures")
+    for row in rep["captures"]:
+        if not row["used"]:
+            print(f"  {row['id']}: not used: {row['reason']}")
+    print(
+        "mean errors (used): translation "
+        f"{fmt(mean['translation_error_m'], 100, ' cm')}, rotation "
+        f"{fmt(mean['rotation_error_deg'], 1, ' deg')}, reprojection "
+        f"{fmt(mean['reprojection_error_px'], 1, ' px')}; leave-one-out reprojection "
+        f"{fmt(mean['loo_reprojection_error_px'], 1, ' px')}"
+    )
+    std = rep["std"]
+    print(
+        "std: rotation [" + ", ".join(f"{v:.3f}" for v in std["rotation_deg"]) + "] deg, "
+        "translation [" + ", ".join(f"{v * 100:.2f}" for v in std["translation_m"]) + "] cm"
+    )
+    for w in rep["warnings"]:
+        print(f"warning: {w}")
+    print(f"wrote {args.out / 'extrinsics.yaml'} and {args.out / 'report.json'}")
+    return 0

@@ -1,0 +1,492 @@
+"""``calibrate``: capture files -> extrinsic + report, the library call behind
+``lidarcam calibrate``.
+
+Stages: pair image and cloud files by number -> per capture, the board in the image (PnP)
+and in the cloud -> solve (initial estimate, robust refinement, rejection of inconsistent
+captures) -> MATLAB errors and leave-one-out errors -> ``extrinsics.yaml``, ``report.json``,
+figures. A capture that fails at any stage is listed in the report with the reason; it never
+stops the batch. Fewer than 3 usable captures raise ``CalibrationError`` naming the captures
+and their reasons, after ``report.json`` has been written for what could be read.
+"""
+
+from __future__ import annotations
+
+import inspect
+import logging
+import os
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lidarcam import __version__
+from lidarcam.camera import CameraModel
+from lidarcam.errors import CalibrationError, ConfigError, DataError
+from lidarcam.geometry import invert_transform, transform_points
+
+from .board import Board
+from .capture_errors import CaptureError, leave_one_out
+from .extrinsic import CaptureFeatures, ExtrinsicResult, SolverSettings, solve_extrinsic
+from .features import CaptureRejected
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """Settings of one calibration run (dumped into ``extrinsics.yaml``).
+
+    Attributes:
+        solver: extrinsic solver settings.
+        image, lidar: settings objects of the image / LiDAR board detectors (None = theirs).
+        leave_one_out: compute the errors of each used capture under a fit without it.
+        figures: write the error bar charts and the coverage plot.
+        overlays: write one overlay image per capture with features (``overlays/``).
+        overlay_scale: overlay image size relative to the input image.
+        export_kitti, export_ros: also write ``calib_velo_to_cam.txt`` /
+            ``static_transform_publisher.txt``.
+        guide_lidar, guide_after, guide_margin_m: once ``guide_after`` captures have
+            features, estimate the extrinsic (again at 2x, 4x ... as many) and look for the
+            board in the next clouds first inside a box of half-size board half-diagonal +
+            ``guide_margin_m`` around where the image puts it (whole sweep as fallback).
+        board_size_tolerance_m: warn when the LiDAR's median board size differs from
+            ``board.yaml`` by more than this (either side).
+    """
+
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    image: object | None = None
+    lidar: object | None = None
+    leave_one_out: bool = True
+    figures: bool = True
+    overlays: bool = True
+    overlay_scale: float = 0.5
+    export_kitti: bool = False
+    export_ros: bool = False
+    board_size_tolerance_m: float = 0.06
+    guide_lidar: bool = True
+    guide_after: int = 4
+    guide_margin_m: float = 0.4
+
+    def to_dict(self) -> dict:
+        out = {k: v for k, v in self.__dict__.items() if k not in ("solver", "image", "lidar")}
+        out["solver"] = asdict(self.solver)
+        for k in ("image", "lidar"):
+            v = getattr(self, k)
+            out[k] = asdict(v) if v is not None and hasattr(v, "__dataclass_fields__") else v
+        return out
+
+
+@dataclass
+class CaptureOutcome:
+    """What happened to one capture on its way to the solver."""
+
+    id: str
+    image_path: Path | None
+    cloud_path: Path | None
+    reason: str | None = None
+    features: CaptureFeatures | None = None
+    cloud_xyz: np.ndarray | None = None
+    seconds: float = 0.0
+
+
+@dataclass
+class CalibrationResult:
+    """The run's result: the extrinsic, the report mapping (``report.json``), the files."""
+
+    T_cam_lidar: np.ndarray
+    covariance: np.ndarray
+    report: dict
+    extrinsic: ExtrinsicResult
+    outcomes: list[CaptureOutcome]
+    outputs: list[Path]
+
+
+def _call(fn, *args, **hints):
+    """Call a detector with the optional keyword hints it accepts."""
+    params = inspect.signature(fn).parameters
+    accepted = {k: v for k, v in hints.items() if k in params}
+    return fn(*args, **accepted)
+
+
+def _detect_lidar(cloud, board, image_board, settings, source, T_lidar_cam_guess):
+    """LiDAR board detection; with a guess of the extrinsic, first inside a box around where
+    the image says the board is (about 20x faster on a full sweep), then on the whole sweep
+    when that fails."""
+    from dataclasses import replace
+
+    from .lidar_board import LidarBoardSettings, detect_lidar_board
+
+    base = settings.lidar if settings.lidar is not None else LidarBoardSettings()
+    if T_lidar_cam_guess is not None:
+        centre = transform_points(T_lidar_cam_guess, image_board.center_cam[None])[0]
+        r = 0.5 * float(np.hypot(*board.board_size_m)) + settings.guide_margin_m
+        guided = replace(base, region_lidar=(tuple(centre - r), tuple(centre + r)))
+        try:
+            return _call(
+                detect_lidar_board,
+                cloud,
+                board,
+                guided,
+                source=source,
+                board_hint_lidar=centre,
+                T_lidar_cam_hint=T_lidar_cam_guess,
+            )
+        except CaptureRejected as exc:
+            log.debug(
+                "%s: guided LiDAR detection failed (%s), trying the whole sweep", source, exc.reason
+            )
+    return _call(detect_lidar_board, cloud, board, base, source=source)
+
+
+def process_capture(
+    pair,
+    camera: CameraModel,
+    board: Board,
+    settings: CalibrationSettings,
+    T_lidar_cam_guess: np.ndarray | None = None,
+) -> CaptureOutcome:
+    """Image side then LiDAR side of one capture -> CaptureOutcome (features or reason).
+
+    ``T_lidar_cam_guess`` (4, 4), when given, guides the LiDAR detection (see
+    :func:`_detect_lidar`)."""
+    from lidarcam.clouds import read_cloud
+    from lidarcam.io import read_image
+
+    from .image_board import detect_image_board
+
+    t0 = time.perf_counter()
+    out = CaptureOutcome(pair.id, pair.image_path, pair.cloud_path, reason=pair.reason)
+    if pair.reason:
+        return out
+    try:
+        image = read_image(pair.image_path)
+        camera.check_image(image, str(pair.image_path))
+        image_board = _call(
+            detect_image_board,
+            image,
+            camera,
+            board,
+            source=str(pair.image_path),
+            **({"settings": settings.image} if settings.image is not None else {}),
+        )
+    except (DataError, ConfigError) as exc:
+        out.reason = f"image: {exc}"
+    except CaptureRejected as exc:
+        out.reason = f"image: {exc.reason}"
+    if out.reason is None:
+        try:
+            cloud = read_cloud(pair.cloud_path, nonfinite="drop")
+            out.cloud_xyz = cloud.xyz
+            lidar_board = _detect_lidar(
+                cloud, board, image_board, settings, str(pair.cloud_path), T_lidar_cam_guess
+            )
+            out.features = CaptureFeatures(pair.id, image_board, lidar_board)
+        except (DataError, ConfigError) as exc:
+            out.reason = f"cloud: {exc}"
+        except CaptureRejected as exc:
+            out.reason = f"LiDAR: {exc.reason}"
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _guess(outcomes, camera, board, settings) -> np.ndarray | None:
+    """A quick extrinsic (as T_lidar_cam) from the captures so far, or None if it fails."""
+    feats = [o.features for o in outcomes if o.features is not None]
+    try:
+        res = solve_extrinsic(feats, camera, board, settings.solver)
+    except CalibrationError:
+        return None
+    return invert_transform(res.T_cam_lidar)
+
+
+def _board_size_warning(outcomes, board: Board, tol_m: float) -> str | None:
+    sizes = np.array(
+        [o.features.lidar.size_m for o in outcomes if o.features is not None], dtype=np.float64
+    ).reshape(-1, 2)
+    sizes = sizes[np.isfinite(sizes).all(axis=1)]
+    if sizes.shape[0] < 3:
+        return None
+    med = np.median(sizes, axis=0)
+    expected = np.array(board.board_size_m)
+    if np.abs(med - expected).max() > tol_m:
+        return (
+            f"board size: board.yaml says {expected[0]:.3f} x {expected[1]:.3f} m but the LiDAR "
+            f"measures {med[0]:.3f} x {med[1]:.3f} m (median of {sizes.shape[0]} captures): "
+            "check board_size_m in board.yaml"
+        )
+    return None
+
+
+def _failure_summary(outcomes) -> str:
+    """One line: failed captures grouped by reason."""
+    groups: dict[str, list[str]] = {}
+    for o in outcomes:
+        if o.reason:
+            groups.setdefault(o.reason, []).append(o.id)
+    parts = []
+    for reason, ids in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        shown = ", ".join(ids[:6]) + (f" and {len(ids) - 6} more" if len(ids) > 6 else "")
+        parts.append(f"{shown}: {reason}")
+    return "; ".join(parts)
+
+
+def _capture_rows(outcomes, result: ExtrinsicResult | None, index_of, loo) -> list[dict]:
+    rows = []
+    for o in outcomes:
+        row = {
+            "id": o.id,
+            "used": False,
+            "reason": o.reason,
+            "image": str(o.image_path) if o.image_path else None,
+            "cloud": str(o.cloud_path) if o.cloud_path else None,
+            "translation_error_m": None,
+            "rotation_error_deg": None,
+            "reprojection_error_px": None,
+            "plane_rms_m": None,
+            "loo_translation_error_m": None,
+            "loo_rotation_error_deg": None,
+            "loo_reprojection_error_px": None,
+            "lidar_points": None,
+            "lidar_board_size_m": None,
+            "image_rms_px": None,
+        }
+        if o.features is not None:
+            li, im = o.features.lidar, o.features.image
+            row["lidar_points"] = int(len(li.points))
+            row["lidar_board_size_m"] = [float(v) for v in li.size_m]
+            row["image_rms_px"] = float(im.reprojection_rms_px)
+        k = index_of.get(o.id)
+        if result is not None and k is not None:
+            e: CaptureError = result.errors[k]
+            row.update(
+                translation_error_m=e.translation_error_m,
+                rotation_error_deg=e.rotation_error_deg,
+                reprojection_error_px=e.reprojection_error_px,
+                plane_rms_m=e.plane_rms_m,
+            )
+            if k in result.used:
+                row["used"] = True
+                le = loo.get(k)
+            else:
+                row["reason"] = result.rejected.get(k, "not used")
+                le = e  # the final fit did not use it: its errors are left-out errors
+            if le is not None:
+                row.update(
+                    loo_translation_error_m=le.translation_error_m,
+                    loo_rotation_error_deg=le.rotation_error_deg,
+                    loo_reprojection_error_px=le.reprojection_error_px,
+                )
+        rows.append(row)
+    return rows
+
+
+def calibrate(
+    images: str | os.PathLike,
+    clouds: str | os.PathLike,
+    camera: CameraModel | str | os.PathLike,
+    board: Board | str | os.PathLike,
+    out: str | os.PathLike | None = None,
+    settings: CalibrationSettings | None = None,
+) -> CalibrationResult:
+    """Calibrate the LiDAR-to-camera extrinsic from checkerboard captures.
+
+    Args:
+        images: image directory, glob or file; clouds: cloud directory, glob or file (paired
+            by the number in the names, see :mod:`lidarcam.datasets.captures`).
+        camera: intrinsics (CameraModel or a camera.yaml / ROS camera_info path).
+        board: Board or a board.yaml path.
+        out: output directory (None: nothing written).
+    Returns:
+        CalibrationResult; ``report`` is what ``report.json`` holds.
+    Raises:
+        DataError / ConfigError: unreadable camera / board files, missing directories.
+        CalibrationError: fewer than ``min_captures`` usable captures (``report.json`` is
+            still written to ``out`` first).
+    """
+    from lidarcam.datasets.captures import pair_captures
+
+    from . import report as rep
+
+    settings = settings or CalibrationSettings()
+    camera_path = None if isinstance(camera, CameraModel) else str(camera)
+    board_path = None if isinstance(board, Board) else str(board)
+    camera = camera if isinstance(camera, CameraModel) else CameraModel.from_file(camera)
+    board = board if isinstance(board, Board) else Board.from_file(board)
+    timing: dict[str, float] = {}
+    t_start = time.perf_counter()
+    pairs = pair_captures(images, clouds)
+    n_paired = sum(p.paired for p in pairs)
+    log.info("%d captures paired (%d files unpaired)", n_paired, len(pairs) - n_paired)
+    outcomes: list[CaptureOutcome] = []
+    guess, next_guess = None, settings.guide_after
+    for k, pair in enumerate(pairs, 1):
+        o = process_capture(pair, camera, board, settings, guess)
+        outcomes.append(o)
+        n_ok = sum(x.features is not None for x in outcomes)
+        if settings.guide_lidar and n_ok >= max(next_guess, 3) and o.features is not None:
+            guess = _guess(outcomes, camera, board, settings) if n_ok >= 3 else guess
+            next_guess *= 2
+        if o.reason:
+            log.info("[%d/%d] %s: skipped: %s", k, len(pairs), o.id, o.reason)
+        else:
+            li, im = o.features.lidar, o.features.image
+            log.info(
+                "[%d/%d] %s: image board ok (PnP rms %.2f px), LiDAR board ok (%d points on "
+                "%d rings, %.3f x %.3f m) in %.2f s",
+                k,
+                len(pairs),
+                o.id,
+                im.reprojection_rms_px,
+                len(li.points),
+                li.n_rings,
+                li.size_m[0],
+                li.size_m[1],
+                o.seconds,
+            )
+    timing["features_s"] = time.perf_counter() - t_start
+    good = [o for o in outcomes if o.features is not None]
+    features = [o.features for o in good]
+    index_of = {o.id: k for k, o in enumerate(good)}
+    warnings: list[str] = []
+    size_warning = _board_size_warning(outcomes, board, settings.board_size_tolerance_m)
+    if size_warning:
+        warnings.append(size_warning)
+        log.warning(size_warning)
+    out_dir = Path(out) if out is not None else None
+    base_report = {
+        "tool": f"lidarcam {__version__}",
+        "n_captures": len(outcomes),
+        "n_used": 0,
+        "camera": camera_path,
+        "board": board.to_dict(),
+    }
+    t0 = time.perf_counter()
+    try:
+        result = solve_extrinsic(features, camera, board, settings.solver)
+    except CalibrationError as exc:
+        rows = _capture_rows(outcomes, None, {}, {})
+        if out_dir is not None:
+            rep.write_report(
+                out_dir / "report.json",
+                {
+                    **base_report,
+                    "captures": rows,
+                    "mean": rep.mean_of(rows),
+                    "covariance": None,
+                    "warnings": warnings + [f"calibration failed: {exc}"],
+                },
+            )
+        failed = _failure_summary(outcomes)
+        raise CalibrationError(
+            f"{exc}: {len(good)} of {len(outcomes)} captures usable"
+            + (f"; failed: {failed}" if failed else "")
+        ) from exc
+    timing["solve_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    loo = {}
+    if settings.leave_one_out:
+        loo = leave_one_out(
+            features,
+            result.used,
+            result.T_cam_lidar,
+            camera,
+            board,
+            settings.solver,
+            result.sigmas,
+        )
+    timing["leave_one_out_s"] = time.perf_counter() - t0
+    for w in result.warnings:
+        log.warning(w)
+    warnings += result.warnings
+    rows = _capture_rows(outcomes, result, index_of, loo)
+    std = result.std_rad_m
+    report = {
+        **base_report,
+        "n_used": len(result.used),
+        "captures": rows,
+        "mean": rep.mean_of(rows),
+        "T_cam_lidar": result.T_cam_lidar,
+        "covariance": result.covariance,
+        "std": {"rotation_deg": np.degrees(std[:3]), "translation_m": std[3:]},
+        "sigmas": result.sigmas,
+        "reduced_chi2": result.reduced_chi2,
+        "reasons": dict(Counter(r["reason"].split(":")[0] for r in rows if r["reason"])),
+        "warnings": warnings,
+    }
+    outputs: list[Path] = []
+    if out_dir is not None:
+        inputs = {
+            "images": str(images),
+            "clouds": str(clouds),
+            "camera": camera_path or camera.to_dict(),
+            "board": board_path or board.to_dict(),
+            "board_settings": board.to_dict(),
+            "captures_used": [good[k].id for k in result.used],
+        }
+        outputs += rep.write_extrinsics(
+            out_dir,
+            result.T_cam_lidar,
+            result.covariance,
+            inputs,
+            settings.to_dict(),
+            settings.export_kitti,
+            settings.export_ros,
+        )
+        t0 = time.perf_counter()
+        if settings.figures:
+            outputs.append(rep.plot_errors(rows, out_dir / "errors.png"))
+            boards = [
+                (o.id, o.features.image.corners_cam, rows[i]["used"])
+                for i, o in enumerate(outcomes)
+                if o.features is not None
+            ]
+            if boards:
+                outputs.append(rep.plot_coverage(boards, out_dir / "coverage.png"))
+        if settings.overlays:
+            outputs += _write_overlays(
+                out_dir / "overlays", outcomes, rows, result, camera, settings.overlay_scale
+            )
+        timing["figures_s"] = time.perf_counter() - t0
+        timing["total_s"] = time.perf_counter() - t_start
+        report["timing_s"] = timing
+        outputs.insert(0, rep.write_report(out_dir / "report.json", report))
+    else:
+        timing["total_s"] = time.perf_counter() - t_start
+        report["timing_s"] = timing
+    return CalibrationResult(
+        result.T_cam_lidar, result.covariance, report, result, outcomes, outputs
+    )
+
+
+def _write_overlays(folder: Path, outcomes, rows, result, camera, scale) -> list[Path]:
+    from lidarcam.io import read_image
+
+    from .report import overlay_image, write_overlay
+
+    paths = []
+    for o, row in zip(outcomes, rows):
+        if o.features is None or o.cloud_xyz is None:
+            continue
+        try:
+            image = read_image(o.image_path)
+        except DataError:
+            continue
+        err = row["reprojection_error_px"]
+        label = f"{o.id} {'used' if row['used'] else 'NOT USED'}" + (
+            f" reproj {err:.1f} px" if err is not None else ""
+        )
+        img = overlay_image(
+            image,
+            o.cloud_xyz,
+            result.T_cam_lidar,
+            camera,
+            o.features.image.corners_cam,
+            o.features.lidar.corners_lidar,
+            o.features.lidar.points,
+            label,
+            scale,
+        )
+        paths.append(write_overlay(folder / f"{o.id}.jpg", img))
+    return paths

@@ -152,9 +152,9 @@ def merge_tiles(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Merge detections of all crops (boxes already in full-image pixels).
 
-    1. class-wise NMS over all crops;
-    2. a box cut by its tile's interior edge is dropped when ``cover_fraction`` of it lies
-       in a larger kept box of the same class (the object's whole box from another crop);
+    1. a box cut by its tile's interior edge is dropped when ``cover_fraction`` of it lies
+       in a larger box of the same class from another crop (the object's whole box);
+    2. class-wise NMS over all crops;
     3. two cut halves of one object from neighbouring tiles (same class, touching their
        shared cut, overlapping, vertical (or horizontal) IoU >= 0.5) are joined.
 
@@ -164,31 +164,34 @@ def merge_tiles(
     scores = np.asarray(scores, dtype=np.float64).reshape(-1)
     class_ids = np.asarray(class_ids, dtype=np.int64).reshape(-1)
     tile_index = np.asarray(tile_index, dtype=np.int64).reshape(-1)
-    keep = batched_nms(boxes, scores, class_ids, iou)
-    boxes, scores, class_ids, tile_index = (
-        boxes[keep],
-        scores[keep],
-        class_ids[keep],
-        tile_index[keep],
-    )
     if len(boxes) < 2:
         return boxes, scores, class_ids
     cut = np.array(
         [_touches_cut(b, tiles[t], image_wh, settings.edge_px) for b, t in zip(boxes, tile_index)]
     )
+    # 1. cut boxes covered by a larger same-class box (before NMS, which could keep the cut
+    #    box when it scores higher than the whole one)
     areas = box_area(boxes)
     inter = box_intersection(boxes, boxes)
     same = class_ids[:, None] == class_ids[None, :]
     alive = np.ones(len(boxes), dtype=bool)
-    # 2. cut boxes covered by a larger same-class box
     for i in np.flatnonzero(cut.any(axis=1)):
         if areas[i] <= 0:
             alive[i] = False
             continue
         cover = (inter[i] / areas[i] >= settings.cover_fraction) & same[i] & (areas > areas[i])
-        cover[i] = False
+        cover &= tile_index != tile_index[i]
         if (cover & alive).any():
             alive[i] = False
+    boxes, scores, class_ids = boxes[alive], scores[alive], class_ids[alive]
+    tile_index, cut = tile_index[alive], cut[alive]
+    # 2. class-wise NMS over all crops
+    keep = batched_nms(boxes, scores, class_ids, iou)
+    boxes, scores, class_ids = boxes[keep], scores[keep], class_ids[keep]
+    tile_index, cut = tile_index[keep], cut[keep]
+    inter = box_intersection(boxes, boxes)
+    same = class_ids[:, None] == class_ids[None, :]
+    alive = np.ones(len(boxes), dtype=bool)
     # 3. join two halves across a shared cut
     for i in np.flatnonzero(alive & cut.any(axis=1)):
         for j in np.flatnonzero(alive & cut.any(axis=1)):

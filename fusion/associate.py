@@ -24,10 +24,10 @@ import numpy as np
 
 from lidarcam.camera import CameraModel
 from lidarcam.errors import DataError
-from lidarcam.fusion.clusters import voxel_clusters
+from lidarcam.fusion.clusters import range_adaptive_clusters
 from lidarcam.fusion.ground import GroundSettings, fit_ground_plane, ground_mask
 from lidarcam.fusion.priors import class_prior
-from lidarcam.fusion.shape import object_box
+from lidarcam.fusion.shape import ground_basis, object_box
 from lidarcam.geometry import as_points, transform_points
 from lidarcam.projection import Projection, project_points
 
@@ -163,6 +163,7 @@ def fuse_boxes(
     ground_offset = None
     if plane is not None:  # plane n.p + d = 0 in LiDAR -> n_ref.p = -d + n_ref.t in ref
         ground_offset = float(-plane[3] + up_ref @ T_ref_lidar[:3, 3])
+    basis = ground_basis(up_ref)
     order_u = np.argsort(uv[:, 0], kind="stable")
     u_sorted = uv[order_u, 0]
     fx = float(camera.K[1, 1])
@@ -206,9 +207,21 @@ def fuse_boxes(
             idx = candidates(box, 0.0)
             selections.append((idx[inside(idx, box, settings.shrink)], 1.0, 0.0))
     else:
+        cand = [candidates(b, settings.margin) for b, _, _ in parsed]
+        # One clustering of the points in any box's frustum, with a range-adaptive voxel.
+        labels = np.full(P.shape[0], -1, dtype=np.int64)
+        if cand:
+            union = np.unique(np.concatenate(cand))
+            labels[union] = range_adaptive_clusters(
+                P[union] - T_ref_cam[:3, 3],
+                settings.voxel_m,
+                10.0,
+                settings.voxel_min_m,
+                settings.voxel_max_m,
+            )
         frusta = [
-            _cluster_frustum(candidates(b, settings.margin), b, P, uv, inside, settings)
-            for b, _, _ in parsed
+            _frustum(idx, b, P, uv, labels, inside, settings)
+            for idx, (b, _, _) in zip(cand, parsed, strict=True)
         ]
         selections = _assign(frusta, parsed, fx, settings, P.shape[0])
 
@@ -228,7 +241,7 @@ def fuse_boxes(
             center, distance = object_box(
                 pts_obj,
                 class_prior(label),
-                up_ref,
+                basis,
                 ground_offset,
                 settings.near_quantile,
                 side_rays(box),
@@ -265,33 +278,28 @@ def _median_depth(P: np.ndarray, sel: np.ndarray) -> float:
 
 
 def _overlap_by_nearer(k: int, parsed, rank: np.ndarray) -> float:
-    """Share of box k's area covered by the union of boxes settled as nearer (raster)."""
-    box = parsed[k][0]
-    nearer = [parsed[j][0] for j in range(len(parsed)) if rank[j] < rank[k]]
-    if not nearer:
+    """Share of box k's area covered by the union of boxes settled as nearer (16x16 raster)."""
+    nearer = np.array([parsed[j][0] for j in range(len(parsed)) if rank[j] < rank[k]])
+    if nearer.size == 0:
         return 0.0
-    x1, y1, x2, y2 = box
+    x1, y1, x2, y2 = parsed[k][0]
     gx = np.linspace(x1, x2, 16)
     gy = np.linspace(y1, y2, 16)
-    X, Y = np.meshgrid(gx, gy)
-    covered = np.zeros_like(X, dtype=bool)
-    for a1, b1, a2, b2 in nearer:
-        covered |= (X >= a1) & (X <= a2) & (Y >= b1) & (Y <= b2)
+    in_x = (gx[None, :] >= nearer[:, :1]) & (gx[None, :] <= nearer[:, 2:3])  # (B, 16)
+    in_y = (gy[None, :] >= nearer[:, 1:2]) & (gy[None, :] <= nearer[:, 3:4])
+    covered = (in_y[:, :, None] & in_x[:, None, :]).any(axis=0)
     return float(covered.mean())
 
 
-def _cluster_frustum(idx, box, P, uv, inside, settings):
-    """Cluster the points of one box's enlarged frustum (done once per box)."""
+def _frustum(idx, box, P, uv, labels, inside, settings):
+    """The points of one box's enlarged frustum with compact cluster labels."""
     in_box = inside(idx, box, settings.shrink)
     if not in_box.any():
         return None
     pts = P[idx]
     ranges = np.sqrt((pts**2).sum(axis=1))
-    r_med = float(np.median(ranges[in_box]))
-    voxel = float(
-        np.clip(settings.voxel_m * r_med / 10.0, settings.voxel_min_m, settings.voxel_max_m)
-    )
-    return idx, in_box, pts, ranges, voxel_clusters(pts, voxel), uv[idx]
+    _, compact = np.unique(labels[idx], return_inverse=True)
+    return idx, in_box, pts, ranges, compact.reshape(-1), uv[idx]
 
 
 def _assign(frusta, parsed, fy, settings, n_points):
@@ -365,51 +373,59 @@ def _choose(frustum, box, label, fy, settings, owned):
         return np.zeros(0, np.int64), 1.0, 0.0
     idx, in_box, pts, ranges, labels, uv_box = frustum
     free = ~owned[idx]
-    in_box = in_box & free
-    if not in_box.any():
+    inside = np.flatnonzero(in_box & free)  # positions in the frustum
+    if inside.size == 0:
         return np.zeros(0, np.int64), 1.0, 0.0
     n_all = np.bincount(labels[free])
-    n_in = np.bincount(labels[in_box], minlength=n_all.size)
+    # Group the in-box points by cluster (one sort instead of a mask per cluster).
+    lab_in = labels[inside]
+    order = np.argsort(lab_in, kind="stable")
+    sorted_lab = lab_in[order]
+    starts = np.flatnonzero(np.r_[True, sorted_lab[1:] != sorted_lab[:-1]])
+    counts = np.diff(np.r_[starts, sorted_lab.size])
     prior = class_prior(label)
     box_w, box_h = box[2] - box[0], box[3] - box[1]
     z_expected = fy * prior.height_m / max(box_h, 1.0)
-    max_extent = 1.5 * np.hypot(prior.length_m, prior.width_m) + 0.5
+    max_extent = 1.5 * float(np.hypot(prior.length_m, prior.width_m)) + 0.5
     candidates = []
-    for c in np.argsort(-n_in)[:8]:
-        if n_in[c] == 0:
-            break
-        members = in_box & (labels == c)
-        candidates.append((members, n_all[c]))
-        spread = pts[members]
-        if len(spread) > 1 and np.ptp(spread[:, 0]) + np.ptp(spread[:, 2]) > max_extent:
+    for t in np.argsort(-counts, kind="stable")[:6]:
+        members = inside[order[starts[t] : starts[t] + counts[t]]]
+        candidates.append((members, int(n_all[sorted_lab[starts[t]]])))
+        if members.size > 1 and _extent(pts[members]) > max_extent:
             # Too large for the class: several objects joined; split along the range.
             sub = _range_split(ranges[members], 0.5)
-            where = np.flatnonzero(members)
-            for s_label in range(sub.max() + 1):
-                part = np.zeros_like(members)
-                part[where[sub == s_label]] = True
-                if part.sum() >= 3:
-                    candidates.append((part, part.sum()))
+            for s_label in range(int(sub.max()) + 1):
+                part = members[sub == s_label]
+                if part.size >= 3:
+                    candidates.append((part, part.size))
     best, best_score, best_w = None, -1.0, 1.0
     for members, total in candidates:
         spread = pts[members]
-        z_c = float(np.median(spread[:, 2]))
+        n_c = members.size
         # Box height underestimates the object when it is truncated/occluded: only penalise
         # depths nearer than expected (ratio < 1) and far beyond it, with a soft log-normal.
-        ratio = z_c / z_expected
-        w_depth = float(np.exp(-0.5 * (np.log(ratio) / settings.depth_sigma) ** 2))
-        if ratio > 1.0:
-            w_depth = max(w_depth, float(np.exp(-0.5 * np.log(ratio) ** 2)))
-        n_c = int(members.sum())
-        extent = float(np.ptp(spread[:, 0]) + np.ptp(spread[:, 2])) if n_c > 1 else 0.0
-        w_size = 1.0 if extent <= max_extent else 0.3
+        log_ratio = float(np.log(np.median(spread[:, 2]) / z_expected))
+        w_depth = float(np.exp(-0.5 * (log_ratio / settings.depth_sigma) ** 2))
+        if log_ratio > 0.0:
+            w_depth = max(w_depth, float(np.exp(-0.5 * log_ratio**2)))
+        w_size = 1.0 if n_c < 2 or _extent(spread) <= max_extent else 0.3
         # The object fills its box; a pole or a sign in front of it does not.
-        u_span, v_span = np.ptp(uv_box[members], axis=0) if n_c > 1 else (0.0, 0.0)
-        fill = np.clip(u_span / box_w, 0.05, 1.0) * np.clip(v_span / box_h, 0.05, 1.0)
-        score = n_c * (n_c / total) * w_depth * w_size * np.sqrt(fill)
+        fill = 0.0025
+        if n_c > 1:
+            uvm = uv_box[members]
+            u_span = float(uvm[:, 0].max() - uvm[:, 0].min())
+            v_span = float(uvm[:, 1].max() - uvm[:, 1].min())
+            fill = min(max(u_span / box_w, 0.05), 1.0) * min(max(v_span / box_h, 0.05), 1.0)
+        score = n_c * (n_c / total) * w_depth * w_size * fill**0.5
         if score > best_score:
             best, best_score, best_w = members, score, w_depth
-    chosen = idx[best]
     r = ranges[best]
-    gate = np.quantile(r, settings.near_quantile) + max_extent
-    return chosen[r <= gate], best_w, float(best_score)
+    k = int(settings.near_quantile * (r.size - 1))
+    gate = float(np.partition(r, k)[k]) + max_extent
+    return idx[best[r <= gate]], best_w, float(best_score)
+
+
+def _extent(points: np.ndarray) -> float:
+    """Ground-plane extent proxy of (N, 3) reference-frame points: x span + z span."""
+    x, z = points[:, 0], points[:, 2]
+    return float(x.max() - x.min() + z.max() - z.min())

@@ -60,8 +60,9 @@ def _extend(lo: float, hi: float, target: float) -> tuple[float, float]:
 
 def _robust_span(values: np.ndarray, quantile: float) -> tuple[float, float]:
     if values.size >= 20:
-        lo, hi = np.quantile(values, [quantile, 1 - quantile])
-        return float(lo), float(hi)
+        k = int(quantile * (values.size - 1))
+        part = np.partition(values, (k, values.size - 1 - k))
+        return float(part[k]), float(part[values.size - 1 - k])
     return float(values.min()), float(values.max())
 
 
@@ -78,7 +79,7 @@ def object_box(
     Args:
         points: the object's points in the reference frame (origin at the sensor).
         prior: typical size of the object's class.
-        up: (3,) up direction in the reference frame.
+        up: (3,) up direction in the reference frame, or its :func:`ground_basis`.
         ground_offset: ``g`` such that the ground is where ``p @ up == g`` (None: unknown).
         quantile: the visible extents are taken between these quantiles of the points, so
             that a stray return does not stretch the box.
@@ -89,10 +90,12 @@ def object_box(
         (centre (3,), range from the origin to the nearest point of the box): the same
         definitions as the KITTI ground truth (box centre, nearest point of the 3-D box).
     """
-    basis = ground_basis(up)
+    basis = up if np.shape(up) == (3, 3) else ground_basis(up)
     q = points @ basis[:2].T
     h = points @ basis[2]
-    theta = _best_heading(q) if q.shape[0] >= 3 else 0.0
+    # The heading from at most 160 points (evenly picked): the criterion is a sum over points.
+    step = max(1, q.shape[0] // 160)
+    theta = _best_heading(q[::step]) if q.shape[0] >= 3 else 0.0
     axes = np.array([[np.cos(theta), np.sin(theta)], [-np.sin(theta), np.cos(theta)]])
     coords = q @ axes.T
     spans = [_robust_span(coords[:, i], quantile) for i in range(2)]

@@ -13,7 +13,7 @@ import numpy as np
 
 from lidarcam.camera import CameraModel
 from lidarcam.errors import DataError
-from lidarcam.geometry import as_points, check_transform, make_transform, transform_points
+from lidarcam.geometry import as_points, check_transform, make_transform
 
 
 @dataclass(frozen=True)
@@ -54,14 +54,31 @@ def project_points(
     """
     pts = as_points(points_lidar, "points_lidar")
     T_cam_lidar = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
+    # Columns as contiguous arrays: elementwise work on them is several times faster than on
+    # the strided columns of an (N, 3) array (this is the hot path of fusion).
+    x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))
     r = T_cam_lidar[2]
-    z = pts[:, 0] * r[0] + pts[:, 1] * r[1] + pts[:, 2] * r[2] + r[3]
-    front = np.flatnonzero(z > min_depth_m)
-    points_cam = transform_points(T_cam_lidar, pts[front])
-    uv, ok = camera.project(points_cam)
-    ok &= camera.in_image(uv)
+    zc = x * r[0] + y * r[1] + z * r[2] + r[3]
+    front = np.flatnonzero(zc > min_depth_m)
+    x, y, z, zc = x[front], y[front], z[front], zc[front]
+    r0, r1 = T_cam_lidar[0], T_cam_lidar[1]
+    xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
+    yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
+    if camera.model == "pinhole" and not camera.D.any():
+        K = camera.K
+        inv_z = 1.0 / zc
+        u = (K[0, 0] * xc + K[0, 1] * yc) * inv_z + K[0, 2]
+        v = K[1, 1] * yc * inv_z + K[1, 2]
+        ok = (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+        uv = np.stack([u[ok], v[ok]], axis=1)
+    else:
+        points_cam = np.stack([xc, yc, zc], axis=1)
+        uv, ok = camera.project(points_cam)
+        ok &= camera.in_image(uv)
+        uv = uv[ok]
     index = front[ok]
-    return Projection(uv[ok], points_cam[ok, 2], index.astype(np.int64), points_cam[ok])
+    points_cam = np.stack([xc[ok], yc[ok], zc[ok]], axis=1)
+    return Projection(uv, points_cam[:, 2].copy(), index.astype(np.int64), points_cam)
 
 
 def camera_from_projection_matrix(P: np.ndarray, width: int, height: int):

@@ -1,0 +1,180 @@
+"""Measure detect_lidar_board on the ACFR VLP-16 checkerboard sweeps, and draw figures.
+
+    .venv/bin/python scripts/show_lidar_board.py [--data ../shared/data/acfr_vlp16_checkerboard]
+        [--poses 1 2 ...] [--figures out_dir] [--json out.json]
+
+For every pose: board found (no hint) or the rejection reason; agreement with the original
+tool's hand-cropped ``poseN_target.pcd`` (share of target points we also selected = recall,
+share of ours inside the target = precision); centre and normal differences with
+``poses.csv`` (LiDAR-frame rows 7-8 of each 19-line block, millimetres); measured size;
+rings; time per sweep (detection only, file reading excluded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lidarcam.calibration.board import Board
+from lidarcam.calibration.features import CaptureRejected
+from lidarcam.calibration.lidar_board import LidarBoardSettings, detect_lidar_board
+from lidarcam.clouds import read_cloud
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = REPO.parent / "shared" / "data" / "acfr_vlp16_checkerboard"
+BOARD = Board((5, 7), 0.095, (0.61, 0.85))  # params.yaml: 610 x 850 mm backing board
+
+
+def read_poses_csv(path: Path) -> np.ndarray:
+    """(n_poses, 19, 3) float64: the original tool's features, 19 rows per pose."""
+    rows = np.loadtxt(path, delimiter=",")
+    return rows.reshape(-1, 19, 3)
+
+
+def match(ours: np.ndarray, target: np.ndarray, tol_m: float = 1e-4) -> tuple[float, float]:
+    """(recall, precision) of our board points against the target points (same sweep)."""
+    from scipy.spatial import cKDTree
+
+    if len(ours) == 0:
+        return 0.0, 0.0
+    d_t, _ = cKDTree(ours).query(target)
+    d_o, _ = cKDTree(target).query(ours)
+    return float(np.mean(d_t < tol_m)), float(np.mean(d_o < tol_m))
+
+
+def figure(path: Path, cloud, target, result, title: str) -> None:
+    from lidarcam.figures import pyplot
+    from lidarcam.io import save_figure
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(18, 6))
+    xyz = cloud.xyz
+    ax = axes[0]
+    ax.scatter(xyz[:, 0], xyz[:, 1], s=0.2, c="0.6")
+    ax.scatter(target[:, 0], target[:, 1], s=2, c="tab:orange", label="target.pcd")
+    if result is not None:
+        ax.scatter(result.points[:, 0], result.points[:, 1], s=0.5, c="tab:blue", label="ours")
+        ax.plot(*np.vstack([result.corners_lidar, result.corners_lidar[:1]])[:, :2].T, "r-")
+    ax.set_xlim(-8, 8)
+    ax.set_ylim(-8, 8)
+    ax.set_aspect("equal")
+    ax.set_title(f"{title}: top view (x fwd, y left)")
+    ax.legend(loc="lower left")
+    centre = result.center_lidar if result is not None else target.mean(axis=0)
+    near = np.linalg.norm(xyz[:, :2] - centre[:2], axis=1) < 1.2
+    ax = axes[1]
+    ax.scatter(xyz[near, 0], xyz[near, 1], s=1, c="0.6")
+    ax.scatter(target[:, 0], target[:, 1], s=4, c="tab:orange")
+    if result is not None:
+        ax.scatter(result.points[:, 0], result.points[:, 1], s=1, c="tab:blue")
+        ax.plot(*np.vstack([result.corners_lidar, result.corners_lidar[:1]])[:, :2].T, "r-")
+    ax.set_aspect("equal")
+    ax.set_title("top view, zoom")
+    ax = axes[2]
+    if result is not None:
+        from lidarcam.calibration.plane import plane_basis
+
+        basis = plane_basis(result.normal_lidar)
+        q = (result.points - result.center_lidar) @ basis.T
+        qt = (target - result.center_lidar) @ basis.T
+        e = (result.edge_points - result.center_lidar) @ basis.T
+        c = (result.corners_lidar - result.center_lidar) @ basis.T
+        ax.scatter(qt[:, 0], qt[:, 1], s=8, c="tab:orange")
+        ax.scatter(q[:, 0], q[:, 1], s=2, c="tab:blue")
+        ax.scatter(e[:, 0], e[:, 1], s=12, c="k", marker="x")
+        ax.plot(*np.vstack([c, c[:1]]).T, "r-")
+        ax.plot(*c[0], "ro")
+        ax.set_aspect("equal")
+        ax.set_title(
+            f"in-plane: {result.n_rings} rings, size {result.size_m[0]:.3f} x "
+            f"{result.size_m[1]:.3f} m"
+        )
+    save_figure(fig, path, dpi=80)
+    plt.close(fig)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--poses", type=int, nargs="*", default=list(range(1, 41)))
+    parser.add_argument("--figures", type=Path, default=None)
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    csv = read_poses_csv(args.data / "poses.csv")
+    settings = LidarBoardSettings()
+    rows = []
+    for n in args.poses:
+        cloud = read_cloud(args.data / "pcd" / f"pose{n}_full.pcd")
+        target = read_cloud(args.data / "pcd" / f"pose{n}_target.pcd").xyz
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            res = detect_lidar_board(cloud, BOARD, settings, source=f"pose{n}")
+            reason = ""
+        except CaptureRejected as exc:
+            res, reason = None, exc.reason
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+        row = {"pose": n, "found": res is not None, "reason": reason, "time_s": dt, "cpu_s": cpu}
+        if res is not None:
+            recall, precision = match(res.points, target)
+            c_ref, n_ref = csv[n - 1, 6] / 1000.0, csv[n - 1, 7]
+            n_ref = n_ref / np.linalg.norm(n_ref)
+            row.update(
+                recall=recall,
+                precision=precision,
+                centre_diff_m=float(np.linalg.norm(res.center_lidar - c_ref)),
+                normal_diff_deg=float(
+                    np.degrees(np.arccos(np.clip(abs(res.normal_lidar @ n_ref), 0, 1)))
+                ),
+                width_m=res.size_m[0],
+                height_m=res.size_m[1],
+                n_rings=res.n_rings,
+                n_points=len(res.points),
+                fit_rms_m=res.fit_rms_m,
+            )
+        rows.append(row)
+        if res is None:
+            print(f"pose{n:<3d} REJECTED {reason}  ({dt * 1000:.0f} ms)")
+        else:
+            print(
+                f"pose{n:<3d} rings {row['n_rings']:2d} pts {row['n_points']:4d} "
+                f"recall {row['recall']:.3f} precision {row['precision']:.3f} "
+                f"dc {row['centre_diff_m'] * 100:5.1f} cm dn {row['normal_diff_deg']:5.2f} deg "
+                f"size {row['width_m']:.3f} x {row['height_m']:.3f}  "
+                f"{dt * 1000:.0f} ms (cpu {cpu * 1000:.0f})"
+            )
+        if args.figures is not None:
+            figure(args.figures / f"lidar_board_pose{n}.png", cloud, target, res, f"pose{n}")
+    found = [r for r in rows if r["found"]]
+    print(f"\nfound {len(found)} / {len(rows)} (no hint)")
+    if found:
+
+        def med(key):
+            return float(np.median([r[key] for r in found]))
+
+        print(
+            f"median recall {med('recall'):.3f}  precision {med('precision'):.3f}  "
+            f"centre diff {med('centre_diff_m') * 100:.1f} cm  normal diff "
+            f"{med('normal_diff_deg'):.2f} deg  size {med('width_m'):.3f} x "
+            f"{med('height_m'):.3f} m  rings {med('n_rings'):.0f} "
+            f"(min {min(r['n_rings'] for r in found)}, max {max(r['n_rings'] for r in found)})"
+        )
+    for key in ("time_s", "cpu_s"):
+        times = [r[key] for r in rows]
+        print(
+            f"{key[:-2]} per sweep: median {np.median(times) * 1000:.0f} ms, "
+            f"max {max(times) * 1000:.0f} ms"
+        )
+    if args.json is not None:
+        from lidarcam.io import write_json
+
+        write_json(args.json, {"settings": settings.to_dict(), "poses": rows})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -219,3 +219,66 @@ def run_bench_kitti(args) -> int:
         print(format_table(summary, "camera"))
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
+
+
+def add_project(subparsers) -> None:
+    p = subparsers.add_parser(
+        "project",
+        help="draw a LiDAR sweep on its image, coloured by depth (check an extrinsic)",
+        description="Project every LiDAR point into the image and draw it coloured by depth. "
+        "KITTI mode: --kitti DIR --frame ID. Any plate: --image, --cloud, --camera, "
+        "--extrinsics.",
+    )
+    p.add_argument("--kitti", type=Path, help="KITTI object folder")
+    p.add_argument("--frame", nargs="+", help="KITTI frame id(s)")
+    p.add_argument("--image", type=Path)
+    p.add_argument("--cloud", type=Path)
+    p.add_argument("--camera", type=Path)
+    p.add_argument("--extrinsics", type=Path)
+    p.add_argument(
+        "--max-depth",
+        type=float,
+        default=None,
+        help="depth of the far end of the colour scale (m; default: 98th percentile)",
+    )
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=run_project)
+
+
+def run_project(args) -> int:
+    from lidarcam.errors import ConfigError
+    from lidarcam.figures import draw_points
+    from lidarcam.io import write_image
+    from lidarcam.projection import project_points
+
+    jobs = []
+    if args.kitti is not None:
+        from lidarcam.datasets.kitti import KittiObject
+
+        if not args.frame:
+            raise ConfigError("--kitti needs --frame ID [ID ...]")
+        ds = KittiObject(args.kitti)
+        for frame in args.frame:
+            calib, image = ds.calib(frame), ds.image(frame, 2)
+            camera, _ = calib.camera(2, image.shape[1], image.shape[0])
+            jobs.append((frame, image, ds.velodyne(frame), calib.T_cam_velo(2), camera))
+    else:
+        from lidarcam.camera import CameraModel
+        from lidarcam.clouds import read_cloud
+        from lidarcam.io import read_extrinsics, read_image
+
+        if None in (args.image, args.cloud, args.camera, args.extrinsics):
+            raise ConfigError(
+                "give --kitti DIR --frame ID, or all of --image, --cloud, --camera, --extrinsics"
+            )
+        image = read_image(args.image)
+        camera = CameraModel.from_file(args.camera)
+        camera.check_image(image, str(args.image))
+        cloud = read_cloud(args.cloud, nonfinite="drop")
+        jobs.append((args.image.stem, image, cloud.xyz, read_extrinsics(args.extrinsics), camera))
+    for frame, image, points, T_cam_lidar, camera in jobs:
+        proj = project_points(points, T_cam_lidar, camera)
+        out = draw_points(image, proj.uv, proj.depth, radius=2, max_depth_m=args.max_depth)
+        path = write_image(args.out / f"{frame}_points.png", out)
+        print(f"{frame}: {len(proj)} of {len(points)} points in the image -> {path}")
+    return 0

@@ -25,6 +25,7 @@ SUBCOMMANDS = [
     ("", "lidarcam.calibration.intrinsics_cli", "add_intrinsics"),
     ("", "lidarcam.datasets.cli", "add_simulate"),
     ("", "lidarcam.fusion.cli", "add_fuse"),
+    ("", "lidarcam.fusion.cli", "add_project"),
     ("bench", "lidarcam.fusion.cli", "add_bench_kitti"),
     ("bench", "lidarcam.fusion.cone_cli", "add_bench_cones"),
 ]

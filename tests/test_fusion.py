@@ -186,3 +186,23 @@ def test_kitti_targets_on_the_five_labelled_frames():
     for cls in ("Car", "Van"):
         if cls in summary["lidar"]["by_class"]:
             assert summary["lidar"]["by_class"][cls]["median_center_error_m"] <= 0.5
+
+
+def test_project_command_draws_the_sweep(tmp_path, capsys):
+    assert (
+        main(
+            [
+                "project",
+                "--kitti",
+                str(SAMPLES / "kitti"),
+                "--frame",
+                "000134",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
+    assert (tmp_path / "000134_points.png").stat().st_size > 10000
+    assert "points in the image" in capsys.readouterr().out
+    assert main(["project", "--image", "x.png", "--out", str(tmp_path)]) == 2

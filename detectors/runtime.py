@@ -79,6 +79,10 @@ def _session(path: Path, threads: int):
     options.intra_op_num_threads = threads or os.cpu_count() or 1
     options.inter_op_num_threads = 1
     options.log_severity_level = 3  # errors only: no initializer/shape warnings of the file
+    # No busy-waiting between operators: on a shared 2-core machine spinning threads fight
+    # the other processes (measured: 2 threads with spinning 830 ms/frame under load, 265 ms
+    # without; the same CPU time when idle).
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     try:
         return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     except Exception as exc:  # onnxruntime raises its own pybind exception types

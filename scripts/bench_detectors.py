@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from lidarcam.datasets.kitti import KittiObject
-from lidarcam.detectors import load_detector, match_to_labels, summarise
+from lidarcam.detectors import TileSettings, load_detector, match_to_labels, summarise
 from lidarcam.io import write_json
 
 REPO = Path(__file__).resolve().parents[1]
@@ -45,13 +46,17 @@ def evaluate(detector, kitti: KittiObject, frames, images) -> dict:
 def latency_ms(detector, image: np.ndarray, runs: int, warmup: int = 3) -> dict:
     for _ in range(warmup):
         detector(image)
-    times = []
+    times, cpu = [], []
+    load_before = os.getloadavg()[0]
     for _ in range(runs):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         detector(image)
         times.append((time.perf_counter() - start) * 1000.0)
+        cpu.append((time.process_time() - start_cpu) * 1000.0)
     return {
         "median_ms": float(np.median(times)),
+        "cpu_median_ms": float(np.median(cpu)),
+        "load_average_1min": [load_before, os.getloadavg()[0]],
         "p90_ms": float(np.percentile(times, 90)),
         "min_ms": float(np.min(times)),
         "runs": runs,
@@ -63,10 +68,13 @@ def main(argv=None) -> int:
     parser.add_argument("--kitti", default=str(SHARED / "data" / "kitti_object" / "training"))
     parser.add_argument("--models", nargs="+", default=DEFAULT_MODELS)
     parser.add_argument("--tile", nargs="+", default=["off", "on"], choices=["off", "on", "auto"])
-    parser.add_argument("--conf", type=float, nargs="+", default=[0.3])
+    parser.add_argument(
+        "--conf", type=float, nargs="+", default=[None], help="default: the family's"
+    )
     parser.add_argument("--runs", type=int, default=20, help="timed runs per configuration")
     parser.add_argument("--latency-frame", default=None, help="frame id (default: first 1242 wide)")
-    parser.add_argument("--no-full-image", action="store_true", help="tiles only, no whole pass")
+    parser.add_argument("--full-image", action="store_true", help="tiles + a whole-image pass")
+    parser.add_argument("--max-tiles", type=int, default=3)
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -80,14 +88,14 @@ def main(argv=None) -> int:
     for model in args.models:
         for tile in args.tile:
             for k, conf in enumerate(args.conf):
-                from lidarcam.detectors import TileSettings
-
-                tiles = TileSettings(mode=tile, full_image=not args.no_full_image)
+                tiles = TileSettings(
+                    mode=tile, full_image=args.full_image, max_tiles=args.max_tiles
+                )
                 det = load_detector(model, conf=conf, tile=tiles)
                 row = {
                     "model": Path(str(det.path)).name,
                     "tile": tile,
-                    "conf": conf,
+                    "conf": det.settings.conf,
                     "crops_per_frame": max(1, len(det.crops_for((1242, 375)))),
                     **evaluate(det, kitti, frames, images),
                 }
@@ -99,12 +107,14 @@ def main(argv=None) -> int:
                     for g, c in row["pooled"].items()
                 }
                 lat = row.get("latency", {}).get("median_ms", float("nan"))
+                cpu = row.get("latency", {}).get("cpu_median_ms", float("nan"))
                 print(
-                    f"| {row['model']} | {tile} | {conf:.2f} | {row['crops_per_frame']} | "
+                    f"| {row['model']} | {tile} | {det.settings.conf:.2f} | "
+                    f"{row['crops_per_frame']} | "
                     f"{p['all']['recall']:.2f} | {p['all']['precision']:.2f} | "
                     f"{p['vehicles']['recall']:.2f} / {p['vehicles']['precision']:.2f} | "
                     f"{p['people']['recall']:.2f} / {p['people']['precision']:.2f} | "
-                    f"{p['all']['tp']}/{p['all']['fp']}/{p['all']['fn']} | {lat:.1f} |",
+                    f"{p['all']['tp']}/{p['all']['fp']}/{p['all']['fn']} | {lat:.1f} | {cpu:.1f} |",
                     flush=True,
                 )
     if args.out:
@@ -118,6 +128,6 @@ def main(argv=None) -> int:
 if __name__ == "__main__":
     print(
         "| model | tile | conf | crops | recall | precision | vehicles R/P | people R/P | "
-        "tp/fp/fn | latency median ms |\n|---|---|---|---|---|---|---|---|---|---|"
+        "tp/fp/fn | latency median ms | CPU ms |\n|---|---|---|---|---|---|---|---|---|---|---|"
     )
     sys.exit(main())

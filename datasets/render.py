@@ -414,29 +414,36 @@ def render_objects(
     image[v0:v1, u0:u1] = grey
 
 
+def vignetting_gain(camera: CameraModel, strength: float) -> np.ndarray:
+    """(H, W) float32 gain 1 - strength * r^2, r = distance from the principal point
+    relative to the farthest image corner."""
+    h, w = camera.height, camera.width
+    cx, cy = camera.K[0, 2], camera.K[1, 2]
+    u = (np.arange(w, dtype=np.float32) - cx) ** 2
+    v = (np.arange(h, dtype=np.float32) - cy) ** 2
+    r2_max = max(cx, w - cx) ** 2 + max(cy, h - cy) ** 2
+    return (1.0 - strength * (v[:, None] + u[None, :]) / np.float32(r2_max)).astype(np.float32)
+
+
 def finish_image(
     grey: np.ndarray,
     rng: np.random.Generator,
     blur_sigma_px: float,
     noise_sigma: float,
-    vignetting: float = 0.0,
-    camera: CameraModel | None = None,
+    gain: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Optics and sensor: vignetting, gaussian blur (sigma in pixels), gaussian pixel noise
-    (sigma in grey levels); returns a uint8 BGR image (H, W, 3)."""
+    """Optics and sensor: vignetting ``gain`` ((H, W) factor), gaussian blur (sigma in
+    pixels), gaussian pixel noise (sigma in grey levels); returns a uint8 BGR image
+    (H, W, 3) of a monochrome camera."""
     import cv2
 
     img = grey.astype(np.float32)
-    if vignetting > 0 and camera is not None:
-        h, w = img.shape
-        cx, cy = camera.K[0, 2], camera.K[1, 2]
-        v, u = np.mgrid[0:h, 0:w].astype(np.float32)
-        r2 = ((u - cx) ** 2 + (v - cy) ** 2) / float(cx**2 + cy**2)
-        img *= 1.0 - vignetting * r2
+    if gain is not None:
+        img *= gain
     if blur_sigma_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px)
     if noise_sigma > 0:
-        img += rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
+        img += np.float32(noise_sigma) * rng.standard_normal(img.shape, dtype=np.float32)
     out = np.clip(np.rint(img), 0, 255).astype(np.uint8)
     return cv2.cvtColor(out, cv2.COLOR_GRAY2BGR)
 

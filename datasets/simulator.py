@@ -72,6 +72,7 @@ from lidarcam.datasets.render import (
     rectangle,
     render_objects,
     render_static,
+    vignetting_gain,
 )
 from lidarcam.errors import ConfigError, DataError
 from lidarcam.geometry import invert_transform, make_transform, transform_points
@@ -438,6 +439,8 @@ def sample_board_poses(
         R_cam_board = Rotation.from_euler("XYZ", tilt).as_matrix()
         T_cam_board = make_transform(R_cam_board, origin)
         failures += 1
+        if R_cam_board[0, 0] + R_cam_board[1, 1] <= 0.2:
+            continue  # keep the canonical board frame (x to the image right, y down)
         normal = R_cam_board[:, 2]
         centre_cam = transform_points(T_cam_board, board.board_center[None])[0]
         if normal @ centre_cam / np.linalg.norm(centre_cam) < cos_view:
@@ -588,6 +591,7 @@ class Simulation:
     poses_T_cam_board: list[np.ndarray]
     _pixel_rays: PixelRays | None = field(default=None, repr=False)
     _background: np.ndarray | None = field(default=None, repr=False)
+    _gain: np.ndarray | None = field(default=None, repr=False)
 
     @classmethod
     def prepare(cls, settings: SimSettings) -> Simulation:
@@ -678,13 +682,10 @@ class Simulation:
             box = projected_box(self.camera, outline[outline[:, 2] > 0.05])
             if box is not None:
                 render_objects(grey, rays, objects_cam, self.board, box, s.supersample)
+        if self._gain is None and s.vignetting > 0:
+            self._gain = vignetting_gain(self.camera, s.vignetting)
         return finish_image(
-            grey,
-            _rng(s.seed, _IMAGE, index),
-            s.blur_sigma_px,
-            s.pixel_noise,
-            s.vignetting,
-            self.camera,
+            grey, _rng(s.seed, _IMAGE, index), s.blur_sigma_px, s.pixel_noise, self._gain
         )
 
     def ground_truth(self, captures: list[dict]) -> dict:
@@ -800,7 +801,7 @@ def simulate_captures(
     for i in tqdm(range(settings.n_poses), desc="simulate", unit="pose", disable=not progress):
         cap = sim.capture(i)
         if cap.image is not None:
-            write_image(out / "images" / f"{cap.name}.png", cap.image)
+            write_image(out / "images" / f"{cap.name}.png", cap.image[:, :, 0])  # monochrome
         write_pcd(out / "clouds" / f"{cap.name}.pcd", cap.cloud, data="binary")
         for suffix, array in (("board_indices", cap.board_indices), ("corners_px", cap.corners_px)):
             with atomic_path(out / "ground_truth" / f"{cap.name}_{suffix}.npy") as tmp:

@@ -1,0 +1,355 @@
+"""The capture simulator: LiDAR models, sweeps, rendered images, files, CLI, recovery of the
+true extrinsic from the simulated data."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from lidarcam.calibration.board import Board
+from lidarcam.camera import CameraModel
+from lidarcam.clouds import read_cloud
+from lidarcam.datasets.lidar_models import get_lidar_model, scan_directions
+from lidarcam.datasets.simulator import (
+    R_CAM_LIDAR_AXES,
+    SimSettings,
+    Simulation,
+    count_board_rings,
+    read_ground_truth,
+    simulate_captures,
+    simulate_scene,
+)
+from lidarcam.errors import ConfigError
+from lidarcam.geometry import (
+    check_transform,
+    invert_transform,
+    rotation_angle_deg,
+    transform_difference,
+    transform_points,
+)
+
+SB_FLAGS = cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
+
+
+@pytest.fixture(scope="module")
+def vlp16_scene():
+    """Eight VLP-16 + pinhole captures, rendered once for the module."""
+    return simulate_scene(SimSettings(lidar="vlp16", camera="pinhole", n_poses=8, seed=5))
+
+
+# ---------------------------------------------------------------- LiDAR models
+
+
+@pytest.mark.parametrize(
+    "name, beams, lo, hi, columns",
+    [
+        ("vlp16", 16, -15.0, 15.0, 1800),
+        ("rs16", 16, -15.0, 15.0, 1800),
+        ("hdl32", 32, -30.67, 10.67, 2250),
+        ("hdl64", 64, -24.9, 2.0, 2083),
+        ("os1-64", 64, -16.6, 16.6, 1024),
+    ],
+)
+def test_lidar_models_follow_the_data_sheets(name, beams, lo, hi, columns):
+    model = get_lidar_model(name)
+    assert model.n_beams == beams
+    assert model.elevation_range_deg == pytest.approx((lo, hi), abs=0.01)
+    assert model.n_columns == columns
+    assert np.all(np.diff(model.elevations_deg) > 0)  # ring = beam sorted by elevation
+    dirs, ring, time_s = scan_directions(model)
+    assert dirs.shape == (beams * columns, 3)
+    np.testing.assert_allclose(np.linalg.norm(dirs, axis=1), 1.0, atol=1e-12)
+    elevation = np.degrees(np.arcsin(dirs[:, 2]))
+    np.testing.assert_allclose(elevation, np.asarray(model.elevations_deg)[ring], atol=1e-9)
+    assert time_s.min() == 0.0 and time_s.max() < 1.0 / model.rate_hz
+
+
+def test_hdl64_has_two_blocks_of_beams():
+    spacing = np.diff(get_lidar_model("hdl64").elevations_deg)
+    assert spacing.min() == pytest.approx(1 / 3, abs=0.01)  # upper block
+    assert spacing.max() == pytest.approx(0.52, abs=0.02)  # lower block
+    assert get_lidar_model("OS1_64").name == "os1-64"
+
+
+def test_unknown_lidar_is_a_config_error():
+    with pytest.raises(ConfigError, match="unknown LiDAR model 'vlp32'"):
+        get_lidar_model("vlp32")
+
+
+# ---------------------------------------------------------------- settings
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"lidar": "velo"}, "unknown LiDAR model"),
+        ({"camera": "stereo"}, "camera must be 'pinhole' or 'fisheye'"),
+        ({"n_poses": 0}, "n_poses must be >= 1"),
+        ({"range_noise_m": 2.0}, "standard deviation in metres"),
+        ({"distance_m": (3.0, 2.0)}, "distance_m must be"),
+        ({"max_tilt_deg": 85.0}, "max_tilt_deg"),
+        ({"pose_fov": "wide"}, "pose_fov must be"),
+        ({"supersample": 0}, "supersample must be"),
+        ({"T_cam_lidar": ((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0))}, "4 rows of 4"),
+        ({"T_cam_lidar": tuple(tuple(r) for r in np.diag([2.0, 2.0, 2.0, 1.0]))}, "not a rotation"),
+    ],
+)
+def test_bad_settings_raise_config_errors(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        SimSettings(**kwargs)
+
+
+def test_settings_round_trip_and_noise_default():
+    settings = SimSettings(lidar="hdl32", n_poses=3, seed=9, distance_m=(2.5, 5.0))
+    assert SimSettings.from_dict(settings.to_dict()) == settings
+    assert settings.noise_m == get_lidar_model("hdl32").range_accuracy_m
+    assert SimSettings(range_noise_m=0.01).noise_m == 0.01
+    with pytest.raises(ConfigError, match="unknown simulation settings"):
+        SimSettings.from_dict({"lidar": "vlp16", "beams": 16})
+
+
+def test_default_extrinsic_is_a_realistic_plate():
+    for seed in range(5):
+        sim = Simulation.prepare(SimSettings(n_poses=1, seed=seed, render_images=False))
+        T = check_transform(sim.T_cam_lidar)
+        assert 0.10 <= np.linalg.norm(T[:3, 3]) <= 0.30
+        assert 1.0 < rotation_angle_deg(T[:3, :3], R_CAM_LIDAR_AXES) < 8.0
+
+
+# ---------------------------------------------------------------- LiDAR sweeps
+
+
+def test_same_seed_same_captures_other_seed_other_captures():
+    settings = SimSettings(camera="pinhole", n_poses=2, seed=21)
+    a, b = simulate_scene(settings), simulate_scene(settings)
+    for ca, cb in zip(a.captures, b.captures):
+        np.testing.assert_array_equal(ca.cloud.xyz, cb.cloud.xyz)
+        np.testing.assert_array_equal(ca.cloud.fields["intensity"], cb.cloud.fields["intensity"])
+        np.testing.assert_array_equal(ca.board_indices, cb.board_indices)
+        np.testing.assert_array_equal(ca.image, cb.image)
+        np.testing.assert_array_equal(ca.T_cam_board, cb.T_cam_board)
+    c = simulate_scene(SimSettings(n_poses=2, seed=22, render_images=False))
+    assert not np.allclose(c.T_cam_lidar, a.T_cam_lidar)
+    assert not np.allclose(c.captures[0].T_cam_board, a.captures[0].T_cam_board)
+
+
+def test_board_indices_are_exactly_the_points_on_the_board():
+    scene = simulate_scene(SimSettings(n_poses=3, seed=2, range_noise_m=0.0, render_images=False))
+    board = scene.board
+    half = np.asarray(board.board_size_m) / 2
+    for cap in scene.captures:
+        local = transform_points(invert_transform(cap.T_lidar_board), cap.cloud.xyz)
+        local[:, :2] -= board.board_center[:2]
+        on_rect = (np.abs(local[:, 0]) <= half[0] + 1e-6) & (np.abs(local[:, 1]) <= half[1] + 1e-6)
+        on_plane = np.abs(local[:, 2]) < 1e-6
+        expected = np.flatnonzero(on_rect & on_plane)
+        np.testing.assert_array_equal(cap.board_indices, expected)
+        assert cap.board_indices.dtype == np.int64 and cap.board_indices.size > 50
+
+
+def test_board_points_scatter_by_the_range_noise(vlp16_scene):
+    sigma = vlp16_scene.simulation.settings.noise_m  # data sheet: 3 cm
+    residuals = []
+    for cap in vlp16_scene.captures:
+        local = transform_points(invert_transform(cap.T_lidar_board), cap.cloud.xyz)
+        residuals.append(local[cap.board_indices, 2])
+    residuals = np.concatenate(residuals)
+    # Noise is along the ray; the board is seen within ~65 deg of face-on.
+    assert 0.4 * sigma < residuals.std() < 1.05 * sigma
+    assert abs(residuals.mean()) < 0.2 * sigma
+
+
+def test_vlp16_sees_at_least_four_rings_on_every_board(vlp16_scene):
+    model = get_lidar_model("vlp16")
+    for cap in vlp16_scene.captures:
+        assert cap.n_board_rings >= 4
+        assert count_board_rings(model, vlp16_scene.board, cap.T_lidar_board) >= 4
+        rings = cap.cloud.fields["ring"][cap.board_indices]
+        assert rings.dtype == np.uint16
+        xyz = cap.cloud.xyz[cap.board_indices]
+        elevation = np.degrees(np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
+        np.testing.assert_allclose(elevation, np.asarray(model.elevations_deg)[rings], atol=0.5)
+
+
+def test_board_is_brighter_than_clutter_and_ground_darkest(vlp16_scene):
+    cap = vlp16_scene.captures[0]
+    intensity = cap.cloud.fields["intensity"]
+    board = np.zeros(len(cap.cloud), bool)
+    board[cap.board_indices] = True
+    below = cap.cloud.xyz[:, 2] < -vlp16_scene.simulation.settings.lidar_height_m + 0.1
+    assert np.median(intensity[board]) > 2 * np.median(intensity[~board & ~below])
+    assert np.median(intensity[below]) < np.median(intensity[~board & ~below])
+
+
+def test_common_pose_fov_gives_the_same_poses_for_every_model():
+    poses = {}
+    for name in ("vlp16", "hdl32", "hdl64", "os1-64"):
+        settings = SimSettings(lidar=name, n_poses=4, seed=3, pose_fov="common")
+        poses[name] = Simulation.prepare(settings).poses_T_cam_board
+    for name in poses:
+        for a, b in zip(poses["vlp16"], poses[name]):
+            np.testing.assert_array_equal(a, b)
+    scene = simulate_scene(
+        SimSettings(lidar="hdl64", n_poses=4, seed=3, pose_fov="common", render_images=False)
+    )
+    assert min(c.n_board_rings for c in scene.captures) >= 10  # 64 beams, all on the board
+
+
+def test_board_normals_are_diverse(vlp16_scene):
+    normals = np.array([c.T_cam_board[:3, 2] for c in vlp16_scene.captures])
+    angles = np.degrees(np.arccos(np.clip(normals @ normals.T, -1, 1)))
+    assert angles[np.triu_indices(len(normals), 1)].min() >= 4.0 - 1e-9
+    distances = [np.linalg.norm(c.T_cam_board[:3, 3]) for c in vlp16_scene.captures]
+    assert 2.0 <= min(distances) and max(distances) <= 6.0
+
+
+# ---------------------------------------------------------------- images
+
+
+def _match_order(found: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """OpenCV's corners in the ground-truth order (the board is 180-degree symmetric)."""
+    direct = np.linalg.norm(found - truth, axis=1).max()
+    reverse = np.linalg.norm(found[::-1] - truth, axis=1).max()
+    return found if direct <= reverse else found[::-1]
+
+
+def test_opencv_finds_the_corners_where_the_truth_projects(vlp16_scene):
+    errors, refined = [], []
+    for cap in vlp16_scene.captures:
+        gray = cv2.cvtColor(cap.image, cv2.COLOR_BGR2GRAY)
+        ok, corners = cv2.findChessboardCornersSB(gray, vlp16_scene.board.inner_corners, SB_FLAGS)
+        assert ok, f"{cap.name}: corners not found"
+        corners = _match_order(corners.reshape(-1, 2), cap.corners_px)
+        errors.append(np.linalg.norm(corners - cap.corners_px, axis=1))
+        sub = cv2.cornerSubPix(
+            gray,
+            corners.astype(np.float32).reshape(-1, 1, 2),
+            (5, 5),
+            (-1, -1),
+            (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4),
+        ).reshape(-1, 2)
+        refined.append(np.linalg.norm(sub - cap.corners_px, axis=1))
+    errors, refined = np.array(errors), np.array(refined)
+    assert np.median(errors) < 0.15 and np.median(errors, axis=1).max() < 0.3
+    assert errors.max() < 1.0
+    assert refined.max() < 0.5 and np.median(refined) < 0.1
+
+
+def test_fisheye_image_has_the_acfr_size_and_detectable_corners():
+    scene = simulate_scene(SimSettings(camera="fisheye", n_poses=2, seed=8))
+    assert scene.camera.is_fisheye and (scene.camera.width, scene.camera.height) == (1920, 1208)
+    for cap in scene.captures:
+        assert cap.image.shape == (1208, 1920, 3) and cap.image.dtype == np.uint8
+        gray = cv2.cvtColor(cap.image, cv2.COLOR_BGR2GRAY)
+        ok, corners = cv2.findChessboardCornersSB(gray, scene.board.inner_corners, SB_FLAGS)
+        assert ok
+        corners = _match_order(corners.reshape(-1, 2), cap.corners_px)
+        assert np.median(np.linalg.norm(corners - cap.corners_px, axis=1)) < 0.3
+
+
+def test_ground_truth_board_frame_is_canonical(vlp16_scene):
+    """x towards the image right, y down, z away from the camera (as image_board picks)."""
+    for cap in vlp16_scene.captures:
+        R, t = cap.T_cam_board[:3, :3], cap.T_cam_board[:3, 3]
+        assert R[:, 2] @ t > 0 and R[0, 0] + R[1, 1] > 0
+        assert cap.corners_px[4, 0] > cap.corners_px[0, 0]  # +x to the right
+        assert cap.corners_px[30, 1] > cap.corners_px[0, 1]  # +y down
+
+
+# ---------------------------------------------------------------- recovering the truth
+
+
+def _fit_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
+    centroid = points.mean(axis=0)
+    normal = np.linalg.svd(points - centroid)[2][2]
+    if normal @ centroid > 0:  # towards the sensor origin
+        normal = -normal
+    return normal, float(normal @ centroid)
+
+
+def test_planes_from_both_sensors_recover_the_true_extrinsic(vlp16_scene):
+    """Camera: SB corners + PnP; LiDAR: plane fit of the true board points; then rotation from
+    the normals (Kabsch) and translation from the plane offsets (least squares)."""
+    camera, board = vlp16_scene.camera, vlp16_scene.board
+    n_cam, d_cam, n_lidar, d_lidar = [], [], [], []
+    for cap in vlp16_scene.captures:
+        gray = cv2.cvtColor(cap.image, cv2.COLOR_BGR2GRAY)
+        ok, corners = cv2.findChessboardCornersSB(gray, board.inner_corners, SB_FLAGS)
+        corners = _match_order(corners.reshape(-1, 2), cap.corners_px)
+        ok, rvec, tvec = cv2.solvePnP(board.inner_corner_points(), corners, camera.K, camera.D)
+        R = cv2.Rodrigues(rvec)[0]
+        assert rotation_angle_deg(R, cap.T_cam_board[:3, :3]) < 1.0
+        assert np.linalg.norm(tvec.ravel() - cap.T_cam_board[:3, 3]) < 0.03
+        normal = -R[:, 2]  # towards the camera
+        n_cam.append(normal)
+        d_cam.append(float(normal @ tvec.ravel()))
+        n, d = _fit_plane(cap.cloud.xyz[cap.board_indices])
+        n_lidar.append(n)
+        d_lidar.append(d)
+    n_cam, n_lidar = np.array(n_cam), np.array(n_lidar)
+    u, _, vt = np.linalg.svd(n_lidar.T @ n_cam)
+    R_cam_lidar = vt.T @ np.diag([1, 1, np.linalg.det(vt.T @ u.T)]) @ u.T
+    # n_cam . (R p_l + t) = d_cam  with  n_lidar . p_l = d_lidar  =>  n_cam . t = d_cam - d_lidar
+    t = np.linalg.lstsq(n_cam, np.array(d_cam) - np.array(d_lidar), rcond=None)[0]
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R_cam_lidar, t
+    dt, dr = transform_difference(T, vlp16_scene.T_cam_lidar)
+    assert dr < 1.0 and dt < 0.05, (dt, dr)
+
+
+# ---------------------------------------------------------------- files and CLI
+
+
+def test_capture_folder_round_trip(tmp_path):
+    settings = SimSettings(lidar="os1-64", camera="pinhole", n_poses=2, seed=4)
+    result = simulate_captures(settings, tmp_path / "sim", progress=False)
+    out = result.out_dir
+    camera = CameraModel.from_file(out / "camera.yaml")
+    board = Board.from_file(out / "board.yaml")
+    assert board == settings.board
+    truth = read_ground_truth(out)
+    np.testing.assert_allclose(truth["T_cam_lidar"], result.T_cam_lidar, atol=1e-12)
+    assert truth["lidar"]["name"] == "os1-64" and truth["seed"] == 4
+    assert truth["range_noise_m"] == 0.03
+    scene = simulate_scene(settings)  # the files hold what the in-memory run gives
+    np.testing.assert_allclose(camera.K, scene.camera.K)
+    np.testing.assert_allclose(camera.D, scene.camera.D)
+    for pose, cap in zip(truth["poses"], scene.captures):
+        assert pose["name"] == cap.name
+        cloud = read_cloud(out / pose["cloud"])
+        assert set(cloud.fields) == {"intensity", "ring", "time"}
+        np.testing.assert_allclose(cloud.xyz, cap.cloud.xyz, atol=1e-5)  # float32 on disk
+        np.testing.assert_array_equal(cloud.fields["ring"], cap.cloud.fields["ring"])
+        np.testing.assert_array_equal(pose["board_indices"], cap.board_indices)
+        np.testing.assert_allclose(pose["T_cam_board"], cap.T_cam_board, atol=1e-12)
+        np.testing.assert_allclose(
+            pose["T_lidar_board"], invert_transform(truth["T_cam_lidar"]) @ pose["T_cam_board"]
+        )
+        image = cv2.imread(str(out / pose["image"]), cv2.IMREAD_GRAYSCALE)
+        camera.check_image(image)
+        np.testing.assert_array_equal(image, cap.image[:, :, 0])
+    assert (out / "simulation.yaml").is_file()
+    with pytest.raises(ConfigError, match="already holds captures"):
+        simulate_captures(settings, out, progress=False)
+    again = simulate_captures(
+        SimSettings(n_poses=1, seed=4, render_images=False), out, overwrite=True, progress=False
+    )
+    assert len(again.poses) == 1 and not (out / "clouds" / "pose2.pcd").exists()
+    assert not list((out / "images").glob("*.png"))
+
+
+def test_cli_simulate_smoke(tmp_path, capsys):
+    from lidarcam.cli import main
+
+    out = tmp_path / "cli"
+    code = main(
+        ["-q", "simulate", "--lidar", "rs16", "--poses", "2", "--noise", "0.01"]
+        + ["--seed", "1", "--no-images", "--out", str(out)]
+    )
+    assert code == 0
+    assert "2 captures (rs16" in capsys.readouterr().out
+    truth = read_ground_truth(out)
+    assert truth["range_noise_m"] == 0.01 and len(truth["poses"]) == 2
+    assert main(["-q", "simulate", "--noise", "3", "--out", str(tmp_path / "bad")]) == 2
+    assert "standard deviation in metres" in capsys.readouterr().err

@@ -87,7 +87,8 @@ class CaptureOutcome:
     cloud_path: Path | None
     reason: str | None = None
     features: CaptureFeatures | None = None
-    cloud_xyz: np.ndarray | None = None
+    cloud: object | None = None  # the PointCloud, kept for the second LiDAR pass and overlays
+    image_board: object | None = None  # the ImageBoard when the image side succeeded
     seconds: float = 0.0
 
 
@@ -140,35 +141,52 @@ def _detect_lidar(cloud, board, image_board, settings, source, T_lidar_cam_guess
     return _call(detect_lidar_board, cloud, board, base, source=source)
 
 
-def process_capture(
-    pair,
+def lidar_side(out: CaptureOutcome, board: Board, settings, T_lidar_cam_guess=None) -> None:
+    """Detect the LiDAR board of a capture whose image side succeeded (sets features or
+    reason in place)."""
+    try:
+        lidar_board = _detect_lidar(
+            out.cloud,
+            board,
+            out.image_board,
+            settings,
+            str(out.cloud_path or out.id),
+            T_lidar_cam_guess,
+        )
+        out.features = CaptureFeatures(out.id, out.image_board, lidar_board)
+        out.reason = None
+    except (DataError, ConfigError) as exc:
+        out.reason = f"cloud: {exc}"
+    except CaptureRejected as exc:
+        out.reason = f"LiDAR: {exc.reason}"
+
+
+def process_arrays(
+    capture_id: str,
+    image_bgr: np.ndarray,
+    cloud,
     camera: CameraModel,
     board: Board,
     settings: CalibrationSettings,
     T_lidar_cam_guess: np.ndarray | None = None,
+    image_path: Path | None = None,
+    cloud_path: Path | None = None,
 ) -> CaptureOutcome:
-    """Image side then LiDAR side of one capture -> CaptureOutcome (features or reason).
-
-    ``T_lidar_cam_guess`` (4, 4), when given, guides the LiDAR detection (see
-    :func:`_detect_lidar`)."""
-    from lidarcam.clouds import read_cloud
-    from lidarcam.io import read_image
-
+    """Image side then LiDAR side of one in-memory capture (image (H, W, 3) uint8 BGR,
+    cloud a PointCloud in the LiDAR frame) -> CaptureOutcome (features or reason)."""
     from .image_board import detect_image_board
 
     t0 = time.perf_counter()
-    out = CaptureOutcome(pair.id, pair.image_path, pair.cloud_path, reason=pair.reason)
-    if pair.reason:
-        return out
+    out = CaptureOutcome(capture_id, image_path, cloud_path, cloud=cloud)
+    source = str(image_path or capture_id)
     try:
-        image = read_image(pair.image_path)
-        camera.check_image(image, str(pair.image_path))
-        image_board = _call(
+        camera.check_image(image_bgr, source)
+        out.image_board = _call(
             detect_image_board,
-            image,
+            image_bgr,
             camera,
             board,
-            source=str(pair.image_path),
+            source=source,
             **({"settings": settings.image} if settings.image is not None else {}),
         )
     except (DataError, ConfigError) as exc:
@@ -176,19 +194,115 @@ def process_capture(
     except CaptureRejected as exc:
         out.reason = f"image: {exc.reason}"
     if out.reason is None:
-        try:
-            cloud = read_cloud(pair.cloud_path, nonfinite="drop")
-            out.cloud_xyz = cloud.xyz
-            lidar_board = _detect_lidar(
-                cloud, board, image_board, settings, str(pair.cloud_path), T_lidar_cam_guess
-            )
-            out.features = CaptureFeatures(pair.id, image_board, lidar_board)
-        except (DataError, ConfigError) as exc:
-            out.reason = f"cloud: {exc}"
-        except CaptureRejected as exc:
-            out.reason = f"LiDAR: {exc.reason}"
+        lidar_side(out, board, settings, T_lidar_cam_guess)
     out.seconds = time.perf_counter() - t0
     return out
+
+
+def process_capture(
+    pair,
+    camera: CameraModel,
+    board: Board,
+    settings: CalibrationSettings,
+    T_lidar_cam_guess: np.ndarray | None = None,
+) -> CaptureOutcome:
+    """Read one paired capture's files and run :func:`process_arrays` on them."""
+    from lidarcam.clouds import read_cloud
+    from lidarcam.io import read_image
+
+    out = CaptureOutcome(pair.id, pair.image_path, pair.cloud_path, reason=pair.reason)
+    if pair.reason:
+        return out
+    try:
+        image = read_image(pair.image_path)
+    except DataError as exc:
+        out.reason = f"image: {exc}"
+        return out
+    try:
+        cloud = read_cloud(pair.cloud_path, nonfinite="drop")
+    except DataError as exc:
+        out.reason = f"cloud: {exc}"
+        return out
+    return process_arrays(
+        pair.id,
+        image,
+        cloud,
+        camera,
+        board,
+        settings,
+        T_lidar_cam_guess,
+        pair.image_path,
+        pair.cloud_path,
+    )
+
+
+def _log_outcome(k: int, n: int, o: CaptureOutcome) -> None:
+    if o.reason:
+        log.info("[%d/%d] %s: skipped: %s", k, n, o.id, o.reason)
+        return
+    li, im = o.features.lidar, o.features.image
+    log.info(
+        "[%d/%d] %s: image board ok (PnP rms %.2f px), LiDAR board ok (%d points on %d rings, "
+        "%.3f x %.3f m) in %.2f s",
+        k,
+        n,
+        o.id,
+        im.reprojection_rms_px,
+        len(li.points),
+        li.n_rings,
+        li.size_m[0],
+        li.size_m[1],
+        o.seconds,
+    )
+
+
+def extract_all(captures, camera, board, settings) -> list[CaptureOutcome]:
+    """Features of every capture, with the guided LiDAR detection once enough captures have
+    features (see ``CalibrationSettings.guide_*``).
+
+    Args:
+        captures: iterable of callables ``f(T_lidar_cam_guess) -> CaptureOutcome`` (one per
+            capture), so files can be read lazily.
+    """
+    outcomes: list[CaptureOutcome] = []
+    guess, next_guess = None, settings.guide_after
+    captures = list(captures)
+    for k, make in enumerate(captures, 1):
+        o = make(guess)
+        outcomes.append(o)
+        _log_outcome(k, len(captures), o)
+        n_ok = sum(x.features is not None for x in outcomes)
+        if settings.guide_lidar and o.features is not None and n_ok >= max(next_guess, 3):
+            new_guess = _guess(outcomes, camera, board, settings)
+            guess = guess if new_guess is None else new_guess
+            next_guess *= 2
+    return outcomes
+
+
+def second_pass(outcomes, T_cam_lidar, board, settings) -> int:
+    """Re-detect every capture's LiDAR board guided by ``T_cam_lidar`` (captures detected
+    before the first guess, or not at all, or on the wrong object, get the same guided
+    treatment as the rest). Returns how many boards changed."""
+    T_lidar_cam = invert_transform(T_cam_lidar)
+    changed = 0
+    for o in outcomes:
+        if o.image_board is None or o.cloud is None:
+            continue
+        before = o.features
+        trial = CaptureOutcome(
+            o.id, o.image_path, o.cloud_path, cloud=o.cloud, image_board=o.image_board
+        )
+        lidar_side(trial, board, settings, T_lidar_cam)
+        if trial.features is None:
+            continue  # keep the first pass's result (or reason)
+        moved = (
+            before is None
+            or np.linalg.norm(trial.features.lidar.center_lidar - before.lidar.center_lidar) > 1e-3
+        )
+        if moved:
+            changed += 1
+            o.features, o.reason = trial.features, None
+    return changed
 
 
 def _guess(outcomes, camera, board, settings) -> np.ndarray | None:
@@ -282,6 +396,41 @@ def _capture_rows(outcomes, result: ExtrinsicResult | None, index_of, loo) -> li
     return rows
 
 
+def solve_outcomes(
+    outcomes: list[CaptureOutcome],
+    camera: CameraModel,
+    board: Board,
+    settings: CalibrationSettings,
+) -> tuple[ExtrinsicResult, list[CaptureOutcome]]:
+    """Solve from the captures with features; with ``guide_lidar``, re-detect every LiDAR
+    board guided by that solution (:func:`second_pass`) and solve again when any changed.
+
+    Returns:
+        (result, the outcomes with features, in the order ``result`` indexes them).
+    Raises:
+        CalibrationError: too few usable captures; names the failed captures and reasons.
+    """
+
+    def solve():
+        good = [o for o in outcomes if o.features is not None]
+        try:
+            return solve_extrinsic([o.features for o in good], camera, board, settings.solver), good
+        except CalibrationError as exc:
+            failed = _failure_summary(outcomes)
+            raise CalibrationError(
+                f"{exc}: {len(good)} of {len(outcomes)} captures usable"
+                + (f"; failed: {failed}" if failed else "")
+            ) from exc
+
+    result, good = solve()
+    if settings.guide_lidar:
+        changed = second_pass(outcomes, result.T_cam_lidar, board, settings)
+        log.info("second LiDAR pass guided by the first solution: %d boards changed", changed)
+        if changed:
+            result, good = solve()
+    return result, good
+
+
 def calibrate(
     images: str | os.PathLike,
     clouds: str | os.PathLike,
@@ -319,41 +468,14 @@ def calibrate(
     pairs = pair_captures(images, clouds)
     n_paired = sum(p.paired for p in pairs)
     log.info("%d captures paired (%d files unpaired)", n_paired, len(pairs) - n_paired)
-    outcomes: list[CaptureOutcome] = []
-    guess, next_guess = None, settings.guide_after
-    for k, pair in enumerate(pairs, 1):
-        o = process_capture(pair, camera, board, settings, guess)
-        outcomes.append(o)
-        n_ok = sum(x.features is not None for x in outcomes)
-        if settings.guide_lidar and n_ok >= max(next_guess, 3) and o.features is not None:
-            guess = _guess(outcomes, camera, board, settings) if n_ok >= 3 else guess
-            next_guess *= 2
-        if o.reason:
-            log.info("[%d/%d] %s: skipped: %s", k, len(pairs), o.id, o.reason)
-        else:
-            li, im = o.features.lidar, o.features.image
-            log.info(
-                "[%d/%d] %s: image board ok (PnP rms %.2f px), LiDAR board ok (%d points on "
-                "%d rings, %.3f x %.3f m) in %.2f s",
-                k,
-                len(pairs),
-                o.id,
-                im.reprojection_rms_px,
-                len(li.points),
-                li.n_rings,
-                li.size_m[0],
-                li.size_m[1],
-                o.seconds,
-            )
+    outcomes = extract_all(
+        [lambda g, p=pair: process_capture(p, camera, board, settings, g) for pair in pairs],
+        camera,
+        board,
+        settings,
+    )
     timing["features_s"] = time.perf_counter() - t_start
-    good = [o for o in outcomes if o.features is not None]
-    features = [o.features for o in good]
-    index_of = {o.id: k for k, o in enumerate(good)}
     warnings: list[str] = []
-    size_warning = _board_size_warning(outcomes, board, settings.board_size_tolerance_m)
-    if size_warning:
-        warnings.append(size_warning)
-        log.warning(size_warning)
     out_dir = Path(out) if out is not None else None
     base_report = {
         "tool": f"lidarcam {__version__}",
@@ -364,9 +486,10 @@ def calibrate(
     }
     t0 = time.perf_counter()
     try:
-        result = solve_extrinsic(features, camera, board, settings.solver)
+        result, good = solve_outcomes(outcomes, camera, board, settings)
     except CalibrationError as exc:
         rows = _capture_rows(outcomes, None, {}, {})
+        size_warning = _board_size_warning(outcomes, board, settings.board_size_tolerance_m)
         if out_dir is not None:
             rep.write_report(
                 out_dir / "report.json",
@@ -375,15 +498,18 @@ def calibrate(
                     "captures": rows,
                     "mean": rep.mean_of(rows),
                     "covariance": None,
-                    "warnings": warnings + [f"calibration failed: {exc}"],
+                    "warnings": ([size_warning] if size_warning else [])
+                    + [f"calibration failed: {exc}"],
                 },
             )
-        failed = _failure_summary(outcomes)
-        raise CalibrationError(
-            f"{exc}: {len(good)} of {len(outcomes)} captures usable"
-            + (f"; failed: {failed}" if failed else "")
-        ) from exc
+        raise
     timing["solve_s"] = time.perf_counter() - t0
+    features = [o.features for o in good]
+    index_of = {o.id: k for k, o in enumerate(good)}
+    size_warning = _board_size_warning(outcomes, board, settings.board_size_tolerance_m)
+    if size_warning:
+        warnings.append(size_warning)
+        log.warning(size_warning)
     t0 = time.perf_counter()
     loo = {}
     if settings.leave_one_out:
@@ -467,7 +593,7 @@ def _write_overlays(folder: Path, outcomes, rows, result, camera, scale) -> list
 
     paths = []
     for o, row in zip(outcomes, rows):
-        if o.features is None or o.cloud_xyz is None:
+        if o.features is None or o.cloud is None:
             continue
         try:
             image = read_image(o.image_path)
@@ -479,7 +605,7 @@ def _write_overlays(folder: Path, outcomes, rows, result, camera, scale) -> list
         )
         img = overlay_image(
             image,
-            o.cloud_xyz,
+            o.cloud.xyz,
             result.T_cam_lidar,
             camera,
             o.features.image.corners_cam,

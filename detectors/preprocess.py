@@ -145,9 +145,22 @@ def preprocess(
         if (h, w) != (H, W):
             canvas = cv2.resize(image_bgr, (W, H), interpolation=cv2.INTER_LINEAR)
         image_map = ImageMap(W / w, H / h, 0.0, 0.0, *origin_xy)
-    if spec.channels == "rgb":
-        canvas = canvas[:, :, ::-1]
-    mean = np.asarray(spec.mean, dtype=np.float32)
-    inv_std = 1.0 / np.asarray(spec.std, dtype=np.float32)
-    tensor = (canvas.astype(np.float32) - mean) * inv_std
-    return np.ascontiguousarray(tensor.transpose(2, 0, 1)), image_map
+    lut = _normalisation_lut(spec)  # (3, 256): exact per-channel (v - mean) / std, fast
+    order = (2, 1, 0) if spec.channels == "rgb" else (0, 1, 2)  # source BGR channel per plane
+    tensor = np.empty((3, H, W), dtype=np.float32)
+    planes = cv2.split(canvas)
+    for plane, src in enumerate(order):
+        np.take(lut[plane], planes[src], out=tensor[plane])
+    return tensor, image_map
+
+
+_LUTS: dict[PreprocessSpec, np.ndarray] = {}
+
+
+def _normalisation_lut(spec: PreprocessSpec) -> np.ndarray:
+    if spec not in _LUTS:
+        values = np.arange(256, dtype=np.float32)[None, :]
+        mean = np.asarray(spec.mean, dtype=np.float32)[:, None]
+        std = np.asarray(spec.std, dtype=np.float32)[:, None]
+        _LUTS[spec] = ((values - mean) / std).astype(np.float32)
+    return _LUTS[spec]

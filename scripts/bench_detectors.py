@@ -3,7 +3,9 @@
 For each model and tiling mode: pooled recall/precision at IoU 0.5 (vehicles + people, box
 height >= 25 px, occlusion <= 1; see ``lidarcam.detectors.evaluate``) over the labelled
 frames, and the latency of one detector call (pre-processing, inference, decoding, NMS)
-on a 1242×375 frame: median and 90th percentile of ``--runs`` timed calls after warm-up.
+on a 1242×375 frame: median and 90th percentile of ``--runs`` timed calls after warm-up,
+wall-clock and process CPU time (the CPU time does not grow when other processes load the
+machine; wall time does). ``--with-fusion`` also times detection + LiDAR fusion per frame.
 
     .venv/bin/python scripts/bench_detectors.py                       # models in ../shared
     .venv/bin/python scripts/bench_detectors.py --models default --runs 30 --out bench.json
@@ -43,14 +45,15 @@ def evaluate(detector, kitti: KittiObject, frames, images) -> dict:
     return {"pooled": summarise(results), "frames": per_frame}
 
 
-def latency_ms(detector, image: np.ndarray, runs: int, warmup: int = 3) -> dict:
+def latency_ms(call, runs: int, warmup: int = 3) -> dict:
+    """Wall and process-CPU time of ``call()`` (ms): median, p90, min over ``runs``."""
     for _ in range(warmup):
-        detector(image)
+        call()
     times, cpu = [], []
     load_before = os.getloadavg()[0]
     for _ in range(runs):
         start, start_cpu = time.perf_counter(), time.process_time()
-        detector(image)
+        call()
         times.append((time.perf_counter() - start) * 1000.0)
         cpu.append((time.process_time() - start_cpu) * 1000.0)
     return {
@@ -75,6 +78,12 @@ def main(argv=None) -> int:
     parser.add_argument("--latency-frame", default=None, help="frame id (default: first 1242 wide)")
     parser.add_argument("--full-image", action="store_true", help="tiles + a whole-image pass")
     parser.add_argument("--max-tiles", type=int, default=3)
+    parser.add_argument(
+        "--with-fusion",
+        action="store_true",
+        help="also time lidarcam.fusion.kitti.fuse_kitti_frame with the detector (reads the "
+        "frame's image and sweep, detects, fuses)",
+    )
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -100,12 +109,25 @@ def main(argv=None) -> int:
                     **evaluate(det, kitti, frames, images),
                 }
                 if k == 0 and args.runs > 0:
-                    row["latency"] = latency_ms(det, images[lat_frame], args.runs)
+                    row["latency"] = latency_ms(lambda d=det: d(images[lat_frame]), args.runs)
+                if k == 0 and args.runs > 0 and args.with_fusion:
+                    from lidarcam.fusion.kitti import fuse_kitti_frame
+
+                    row["latency_with_fusion"] = latency_ms(
+                        lambda d=det: fuse_kitti_frame(kitti, lat_frame, d), args.runs
+                    )
                 rows.append(row)
                 p = {
                     g: {k: (float("nan") if v is None else v) for k, v in c.items()}
                     for g, c in row["pooled"].items()
                 }
+                if "latency_with_fusion" in row:
+                    fused = row["latency_with_fusion"]
+                    print(
+                        f"  {row['model']} tile {tile}: read + detect + fuse median "
+                        f"{fused['median_ms']:.1f} ms (CPU {fused['cpu_median_ms']:.1f} ms)",
+                        file=sys.stderr,
+                    )
                 lat = row.get("latency", {}).get("median_ms", float("nan"))
                 cpu = row.get("latency", {}).get("cpu_median_ms", float("nan"))
                 print(

@@ -75,7 +75,7 @@ def _subpixel_rays(camera: CameraModel, supersample: int) -> np.ndarray:
         )
         xy = camera.normalised_from_pixels(uv)
         rays = np.hstack([xy, np.ones((xy.shape[0], 1))])
-        _RAYS[key] = rays.reshape(supersample**2, h * w, 3)
+        _RAYS[key] = rays.reshape(supersample**2, h * w, 3).astype(np.float32)
     return _RAYS[key]
 
 
@@ -91,16 +91,16 @@ def render_board(
     bw, bh = board.board_size_m
     cx, cy = board.board_center[:2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        depth = (n @ t) / (rays @ n)
-    p_board = (rays * depth[..., None] - t) @ R
-    x, y = p_board[..., 0], p_board[..., 1]
+        depth = (n @ t) / (rays @ n.astype(np.float32))
+    x = depth * (rays @ R[:, 0].astype(np.float32)) - t @ R[:, 0]
+    y = depth * (rays @ R[:, 1].astype(np.float32)) - t @ R[:, 1]
     on_board = (depth > 0) & (np.abs(x - cx) <= bw / 2) & (np.abs(y - cy) <= bh / 2)
     qx = np.floor((x + (nx + 1) * s / 2) / s)
     qy = np.floor((y + (ny + 1) * s / 2) / s)
     in_pattern = (qx >= 0) & (qx <= nx) & (qy >= 0) & (qy <= ny)
     black = in_pattern & ((qx + qy) % 2 == 0)
     grey = np.where(on_board, np.where(black, 30.0, 220.0), 110.0).mean(axis=0)
-    img = grey.reshape(camera.height, camera.width)
+    img = cv2.GaussianBlur(grey.reshape(camera.height, camera.width), (0, 0), 0.7)
     rng = np.random.default_rng(7)
     img = np.clip(img + rng.normal(0.0, 1.0, img.shape), 0, 255).astype(np.uint8)
     return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)

@@ -118,9 +118,9 @@ def pose_errors(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
 @pytest.mark.parametrize(
     ("camera_kind", "rpy_deg", "xyz_m"),
     [
-        ("pinhole", (20.0, -25.0, 8.0), (0.1, -0.05, 2.4)),
-        ("pinhole_distorted", (-15.0, 30.0, -12.0), (-0.2, 0.1, 2.2)),
-        ("fisheye", (25.0, 20.0, 15.0), (-0.6, 0.2, 2.0)),
+        ("pinhole", (20.0, -25.0, 8.0), (0.1, -0.05, 1.8)),
+        ("pinhole_distorted", (-15.0, 30.0, -12.0), (-0.2, 0.1, 1.7)),
+        ("fisheye", (25.0, 20.0, 15.0), (-0.5, 0.15, 1.6)),
     ],
 )
 def test_recovers_known_pose(camera_kind, rpy_deg, xyz_m):
@@ -134,7 +134,7 @@ def test_recovers_known_pose(camera_kind, rpy_deg, xyz_m):
     found = detect_image_board(image, camera, ACFR_BOARD, source=camera_kind)
     rot_deg, trans_m = pose_errors(found.T_cam_board, T_true)
     assert rot_deg < 0.3, rot_deg
-    assert trans_m < 0.005, trans_m
+    assert trans_m < 0.003, trans_m
     assert found.reprojection_rms_px < 0.3
     # plane features follow from the pose
     assert found.normal_cam @ found.center_cam < 0  # normal points to the camera

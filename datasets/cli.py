@@ -24,6 +24,7 @@ def add_simulate(subparsers) -> None:
     p.add_argument("--lidar", default="vlp16", choices=sorted(LIDAR_MODELS), help="LiDAR model")
     p.add_argument("--camera", default="pinhole", choices=("pinhole", "fisheye"))
     p.add_argument("--camera-file", help="camera.yaml to use instead of the default --camera")
+    p.add_argument("--board", help="board.yaml (default: the ACFR board, 5x7 corners, 95 mm)")
     p.add_argument("--poses", type=int, default=10, help="number of captures")
     p.add_argument(
         "--noise",
@@ -73,9 +74,11 @@ def add_simulate(subparsers) -> None:
 
 
 def run_simulate(args) -> int:
-    from lidarcam.datasets.simulator import SimSettings, simulate_captures
+    from lidarcam.calibration.board import Board
+    from lidarcam.datasets.simulator import ACFR_BOARD, SimSettings, simulate_captures
 
     settings = SimSettings(
+        board=Board.from_file(args.board) if args.board else ACFR_BOARD,
         lidar=args.lidar,
         camera=args.camera,
         camera_file=args.camera_file,

@@ -23,12 +23,16 @@ vertical window and ring test use the field of view shared by every model in
 :data:`LIDAR_MODELS` (-15..+2 deg) and the VLP-16's rings, so one seed gives the *same*
 board poses for every LiDAR model: use it to compare models.
 
-Corner order: OpenCV's ``findChessboardCornersSB(gray, (nx, ny))`` on these images returns
-the corners in :meth:`Board.inner_corner_points` order (x fastest) projected, i.e. the
-ground truth ``poseN_corners_px.npy``, whenever the board's +x axis points to the right of
-the image (its projection has a positive u component), which holds for every pose drawn
-with ``max_tilt_deg`` < 90. (The 6 x 8-square board is symmetric under a 180 deg turn,
-so the order is otherwise reversed.)
+Board frame and corner order: the true ``T_cam_board`` is always the *canonical* board frame
+of :mod:`lidarcam.calibration.image_board` (board +z away from the camera, board x closest
+to the image's right, y closest to down), and ``ground_truth/poseN_corners_px.npy`` holds
+:meth:`Board.inner_corner_points` (x fastest) projected in that frame. The 5 x 7 pattern
+(6 x 8 squares) looks the same after a 180 degree turn, so OpenCV's
+``findChessboardCornersSB(gray, (5, 7))`` returns these corners either in that order or
+reversed (mostly reversed: 56 of 60 default poses in one run); compare with both orders, or pass
+the detection through ``canonical_board_pose`` first. Detection measured on 30 + 30 default
+pinhole and fisheye poses: found in all, median error 0.05 px with ``CALIB_CB_ACCURACY``
+(max 0.66 px, at the most oblique views), max 0.27 px after ``cv2.cornerSubPix``.
 """
 
 from __future__ import annotations
@@ -79,7 +83,7 @@ from lidarcam.geometry import invert_transform, make_transform, transform_points
 
 log = logging.getLogger(__name__)
 
-ACFR_BOARD = Board((5, 7), 0.095, (0.610, 0.850), (0.0, 0.0))
+ACFR_BOARD = Board((5, 7), 0.095, (0.610, 0.850), (0.002, 0.0))
 
 # LiDAR axis swap: LiDAR x forward -> camera z, y left -> camera -x, z up -> camera -y.
 R_CAM_LIDAR_AXES = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
@@ -108,7 +112,7 @@ class SimSettings:
             model's data-sheet accuracy (e.g. 0.03 for the VLP-16).
         seed: seeds everything (extrinsic jitter, scene, poses, noise).
         board: the checkerboard (default: the ACFR one, 5x7 inner corners, 95 mm squares on
-            a 610 x 850 mm board).
+            a 610 x 850 mm board, pattern 2 mm off centre along the width).
         distance_m: (min, max) camera-to-pattern-centre range of the board poses (metres).
         max_tilt_deg: limit of the board's yaw, pitch and roll about its own axes.
         min_rings: scan lines that must cross the board (each with >= 3 points).

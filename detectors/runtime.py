@@ -204,6 +204,11 @@ class Detector:
                 pad = np.zeros((step - n, *chunk.shape[1:]), dtype=chunk.dtype)
                 chunk = np.concatenate([chunk, pad])
             outputs = self.session.run(None, {self._input_name: chunk.astype(self._dtype)})
+            if step > 1 and any(o.ndim != 3 for o in outputs):
+                raise DataError(
+                    f"{self.path}: batch of {step} inputs but outputs "
+                    f"{[list(o.shape) for o in outputs]} have no batch dimension"
+                )
             for b in range(n):
                 per_image.append([o[b] if o.ndim == 3 else o for o in outputs])
         return per_image

@@ -105,8 +105,8 @@ def test_fisheye_solver_recovers_known_model(rng):
 
 def test_too_few_images_is_a_calibration_error(pinhole_images):
     folder, _ = pinhole_images
-    images = [folder / "view1.png", folder / "view2.png", folder / "view20.png"]
-    with pytest.raises(CalibrationError, match="only 2 usable images"):
+    images = [folder / "view1.png", folder / "view20.png", folder / "view30.png"]
+    with pytest.raises(CalibrationError, match="only 1 usable images"):
         calibrate_intrinsics(images, ACFR_BOARD, settings=IntrinsicsSettings(min_images=3))
 
 
@@ -130,14 +130,14 @@ def test_cli_writes_camera_yaml_and_report(pinhole_images, tmp_path, capsys):
     board_yaml = write_yaml(tmp_path / "board.yaml", ACFR_BOARD.to_dict())
     out = tmp_path / "out"
     code = main(
-        ["intrinsics", "--images", str(folder), "--board", str(board_yaml), "--out", str(out),
-         "--no-progress", "--fix-k3"]
+        ["intrinsics", "--images", str(folder / "view[1-6].png"), "--board", str(board_yaml),
+         "--out", str(out), "--no-progress", "--fix-k3"]
     )  # fmt: skip
     assert code == 0
     cam = CameraModel.from_file(out / "camera.yaml")
     np.testing.assert_allclose(cam.K[0, 0], truth.K[0, 0], rtol=0.02)
     report = json.loads((out / "intrinsics_report.json").read_text())
-    assert report["n_used"] == 8 and report["rms_px"] < 0.3
+    assert report["n_used"] == 6 and report["rms_px"] < 0.3
     assert "RMS" in capsys.readouterr().out
     # --output: camera file path, report beside it
     target = tmp_path / "cams" / "front.yaml"

@@ -191,7 +191,8 @@ class PixelRays:
 
     Undistorts a lattice of nodes every ``step`` pixels once (covering [-0.5, W - 0.5] x
     [-0.5, H - 0.5]) and interpolates bilinearly between them: the distortion is smooth, so
-    with step 4 the error stays below 0.005 px for the default cameras.
+    with step 4 the round-trip error is below 0.001 px for the default pinhole camera and
+    0.03 px at the far corners of the default fisheye (measured).
     """
 
     def __init__(self, camera: CameraModel, step: int = 4):
@@ -430,11 +431,11 @@ def finish_image(
     rng: np.random.Generator,
     blur_sigma_px: float,
     noise_sigma: float,
-    gain: np.ndarray | None = None,
+    gain: np.ndarray | float | None = None,
 ) -> np.ndarray:
-    """Optics and sensor: vignetting ``gain`` ((H, W) factor), gaussian blur (sigma in
-    pixels), gaussian pixel noise (sigma in grey levels); returns a uint8 BGR image
-    (H, W, 3) of a monochrome camera."""
+    """Optics and sensor: ``gain`` (exposure and vignetting: one factor or (H, W) factors),
+    gaussian blur (sigma in pixels), gaussian pixel noise (sigma in grey levels); returns a
+    uint8 BGR image (H, W, 3) of a monochrome camera."""
     import cv2
 
     img = grey.astype(np.float32)

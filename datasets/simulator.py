@@ -139,6 +139,7 @@ class SimSettings:
         blur_sigma_px: gaussian blur (pixels) of the image.
         pixel_noise: 1-sigma gaussian pixel noise (grey levels).
         vignetting: relative darkening at the image corners.
+        exposure_jitter: per-image brightness factor drawn from 1 +- this (uniform).
     """
 
     lidar: str = "vlp16"
@@ -170,6 +171,7 @@ class SimSettings:
     blur_sigma_px: float = 0.8
     pixel_noise: float = 2.0
     vignetting: float = 0.25
+    exposure_jitter: float = 0.08
 
     def __post_init__(self):
         get_lidar_model(self.lidar)
@@ -193,6 +195,8 @@ class SimSettings:
             raise ConfigError(f"min_rings must be >= 0, got {self.min_rings}")
         if self.supersample < 1:
             raise ConfigError(f"supersample must be >= 1, got {self.supersample}")
+        if not 0 <= self.exposure_jitter < 0.5:
+            raise ConfigError(f"exposure_jitter must be in [0, 0.5), got {self.exposure_jitter}")
         if self.lidar_height_m <= 0:
             raise ConfigError(f"lidar_height_m must be positive, got {self.lidar_height_m}")
         if self.T_cam_lidar is not None:
@@ -688,9 +692,10 @@ class Simulation:
                 render_objects(grey, rays, objects_cam, self.board, box, s.supersample)
         if self._gain is None and s.vignetting > 0:
             self._gain = vignetting_gain(self.camera, s.vignetting)
-        return finish_image(
-            grey, _rng(s.seed, _IMAGE, index), s.blur_sigma_px, s.pixel_noise, self._gain
-        )
+        rng = _rng(s.seed, _IMAGE, index)
+        exposure = 1.0 + rng.uniform(-s.exposure_jitter, s.exposure_jitter)
+        gain = exposure if self._gain is None else self._gain * np.float32(exposure)
+        return finish_image(grey, rng, s.blur_sigma_px, s.pixel_noise, gain)
 
     def ground_truth(self, captures: list[dict]) -> dict:
         s = self.settings

@@ -3,6 +3,8 @@ true extrinsic from the simulated data."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
@@ -91,6 +93,7 @@ def test_unknown_lidar_is_a_config_error():
         ({"max_tilt_deg": 85.0}, "max_tilt_deg"),
         ({"pose_fov": "wide"}, "pose_fov must be"),
         ({"supersample": 0}, "supersample must be"),
+        ({"exposure_jitter": 0.7}, "exposure_jitter"),
         ({"T_cam_lidar": ((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0))}, "4 rows of 4"),
         ({"T_cam_lidar": tuple(tuple(r) for r in np.diag([2.0, 2.0, 2.0, 1.0]))}, "not a rotation"),
     ],
@@ -170,6 +173,19 @@ def test_vlp16_sees_at_least_four_rings_on_every_board(vlp16_scene):
         xyz = cap.cloud.xyz[cap.board_indices]
         elevation = np.degrees(np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
         np.testing.assert_allclose(elevation, np.asarray(model.elevations_deg)[rings], atol=0.5)
+
+
+def test_per_beam_elevation_offsets_are_recorded_and_used(tmp_path):
+    settings = SimSettings(n_poses=1, seed=6, beam_elevation_sigma_deg=0.2, range_noise_m=0.0)
+    settings = dataclasses.replace(settings, render_images=False)
+    result = simulate_captures(settings, tmp_path / "beams", progress=False)
+    truth = read_ground_truth(result.out_dir)
+    elevations = np.asarray(truth["lidar"]["elevations_deg"])
+    nominal = np.asarray(get_lidar_model("vlp16").elevations_deg)
+    assert 0.05 < np.abs(elevations - nominal).max() < 1.0
+    cloud = read_cloud(result.out_dir / truth["poses"][0]["cloud"])
+    elevation = np.degrees(np.arctan2(cloud.xyz[:, 2], np.hypot(cloud.xyz[:, 0], cloud.xyz[:, 1])))
+    np.testing.assert_allclose(elevation, elevations[cloud.fields["ring"]], atol=1e-3)
 
 
 def test_board_is_brighter_than_clutter_and_ground_darkest(vlp16_scene):

@@ -84,10 +84,37 @@ def _session(path: Path, threads: int):
     # without; the same CPU time when idle).
     options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     try:
-        return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        source = _without_initializer_inputs(path) or str(path)
+        return ort.InferenceSession(source, options, providers=["CPUExecutionProvider"])
     except Exception as exc:  # onnxruntime raises its own pybind exception types
         first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
         raise DataError(f"{path}: not a loadable ONNX model ({first})") from None
+
+
+STRIP_MAX_BYTES = 64 * 2**20
+
+
+def _without_initializer_inputs(path: Path) -> bytes | None:
+    """The model with its weights removed from the graph inputs (old exports list them as
+    inputs, which stops onnxruntime folding them: NanoDet-m 416 runs ~20 % slower), or None
+    when nothing to strip, the file is large, or the optional ``onnx`` package is absent."""
+    try:
+        import onnx
+    except ImportError:
+        return None
+    try:
+        if path.stat().st_size > STRIP_MAX_BYTES:
+            return None
+        model = onnx.load(str(path))
+    except Exception:  # not ONNX: let onnxruntime report it
+        return None
+    weights = {init.name for init in model.graph.initializer}
+    inputs = [i for i in model.graph.input if i.name not in weights]
+    if len(inputs) == len(model.graph.input):
+        return None
+    del model.graph.input[:]
+    model.graph.input.extend(inputs)
+    return model.SerializeToString()
 
 
 def _dim(value) -> int | None:

@@ -39,6 +39,12 @@ def add_simulate(subparsers) -> None:
     )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument(
+        "--settings",
+        metavar="YAML",
+        help="repeat a run: the simulation.yaml of an earlier output (the other options except "
+        "--out and --overwrite are ignored)",
+    )
+    p.add_argument(
         "--overwrite", action="store_true", help="replace an earlier simulation in --out"
     )
     p.add_argument(
@@ -75,10 +81,48 @@ def add_simulate(subparsers) -> None:
 
 def run_simulate(args) -> int:
     from lidarcam.calibration.board import Board
-    from lidarcam.datasets.simulator import ACFR_BOARD, SimSettings, simulate_captures
+    from lidarcam.datasets.simulator import ACFR_BOARD, simulate_captures
 
-    settings = SimSettings(
-        board=Board.from_file(args.board) if args.board else ACFR_BOARD,
+    if args.settings:
+        settings = settings_from_file(args.settings)
+    else:
+        settings = settings_from_args(
+            args, Board.from_file(args.board) if args.board else ACFR_BOARD
+        )
+    quiet = logging.getLogger().getEffectiveLevel() > logging.INFO
+    result = simulate_captures(settings, args.out, overwrite=args.overwrite, progress=not quiet)
+    rings = [p["n_board_rings"] for p in result.poses]
+    points = [p["n_board_points"] for p in result.poses]
+    print(
+        f"simulate: {len(result.poses)} captures ({settings.lidar}, {settings.camera}, range "
+        f"noise {settings.noise_m:.3f} m) in {result.out_dir} in {result.seconds:.1f} s; board "
+        f"rings {min(rings)}-{max(rings)}, board points {min(points)}-{max(points)}"
+    )
+    return 0
+
+
+def settings_from_file(path):
+    """SimSettings from a ``simulation.yaml`` (or a plain mapping of settings)."""
+    from lidarcam.datasets.simulator import SimSettings
+    from lidarcam.errors import ConfigError
+    from lidarcam.io import read_yaml
+
+    data = read_yaml(path)
+    if isinstance(data, dict) and isinstance(data.get("settings"), dict):
+        data = data["settings"]
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of simulation settings")
+    try:
+        return SimSettings.from_dict(data)
+    except (TypeError, ValueError, ConfigError) as exc:
+        raise ConfigError(f"{path}: {exc}") from exc
+
+
+def settings_from_args(args, board):
+    from lidarcam.datasets.simulator import SimSettings
+
+    return SimSettings(
+        board=board,
         lidar=args.lidar,
         camera=args.camera,
         camera_file=args.camera_file,
@@ -96,13 +140,3 @@ def run_simulate(args) -> int:
         pixel_noise=args.pixel_noise,
         supersample=args.supersample,
     )
-    quiet = logging.getLogger().getEffectiveLevel() > logging.INFO
-    result = simulate_captures(settings, args.out, overwrite=args.overwrite, progress=not quiet)
-    rings = [p["n_board_rings"] for p in result.poses]
-    points = [p["n_board_points"] for p in result.poses]
-    print(
-        f"simulate: {len(result.poses)} captures ({settings.lidar}, {settings.camera}, range "
-        f"noise {settings.noise_m:.3f} m) in {result.out_dir} in {result.seconds:.1f} s; board "
-        f"rings {min(rings)}-{max(rings)}, board points {min(points)}-{max(points)}"
-    )
-    return 0

@@ -93,8 +93,9 @@ INTENSITY = {"white": 100.0, "black": 60.0, STAND: 22.0, WALL: 30.0, BOX: 40.0, 
 
 GROUND_TRUTH_FILE = "ground_truth.yaml"
 CORNER_ORDER = (
-    "corners_px = Board.inner_corner_points() (x fastest) projected; OpenCV's "
-    "findChessboardCornersSB may return them reversed (the board is 180-degree symmetric)"
+    "corners_px[k] is Board.inner_corner_points()[k] (x fastest) projected with T_cam_board, "
+    "the canonical board frame of lidarcam.calibration.image_board (x to the image right, y "
+    "down, z away from the camera); findChessboardCornersSB returns this order or its reverse"
 )
 SETTINGS_FILE = "simulation.yaml"
 

@@ -369,3 +369,28 @@ def test_cli_simulate_smoke(tmp_path, capsys):
     assert truth["range_noise_m"] == 0.01 and len(truth["poses"]) == 2
     assert main(["-q", "simulate", "--noise", "3", "--out", str(tmp_path / "bad")]) == 2
     assert "standard deviation in metres" in capsys.readouterr().err
+    # The dumped settings repeat the run exactly.
+    again = tmp_path / "again"
+    assert (
+        main(["-q", "simulate", "--settings", str(out / "simulation.yaml"), "--out", str(again)])
+        == 0
+    )
+    for name in ("pose1", "pose2"):
+        a = read_cloud(out / "clouds" / f"{name}.pcd")
+        b = read_cloud(again / "clouds" / f"{name}.pcd")
+        np.testing.assert_array_equal(a.xyz, b.xyz)
+    (tmp_path / "bad.yaml").write_text("settings: {lidar: vlp16, beams: 3}\n")
+    assert (
+        main(
+            [
+                "-q",
+                "simulate",
+                "--settings",
+                str(tmp_path / "bad.yaml"),
+                "--out",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )
+    assert "unknown simulation settings ['beams']" in capsys.readouterr().err

@@ -4,10 +4,10 @@ Pipeline (:func:`detect_image_board`):
 
 1. :func:`find_board_corners`: ``cv2.findChessboardCornersSB`` on a downscaled copy (fast),
    then again at full resolution on a crop around the board (accurate; SB corners are
-   sub-pixel by construction, ``CALIB_CB_ACCURACY``). Fallbacks: full image at full
-   resolution, ``CALIB_CB_EXHAUSTIVE``, the transposed pattern (``inner_corners`` given as
-   (height, width)). Rejections: not found, partial (only a sub-pattern is visible or corners
-   touch the image border), too blurry (mean edge width from
+   sub-pixel by construction, ``CALIB_CB_ACCURACY``). Fallbacks: the transposed pattern
+   (``inner_corners`` given as (height, width)), the full image at full resolution, and
+   optionally ``CALIB_CB_EXHAUSTIVE``. Rejections: not found, partial (only a sub-pattern
+   is visible or corners touch the image border), too blurry (mean edge width from
    ``cv2.estimateChessboardSharpness`` above ``max_edge_width_px``).
 2. :func:`board_pose_from_corners`: PnP. Pinhole: ``cv2.solvePnP`` (IPPE) on the distorted
    pixels + ``cv2.solvePnPRefineLM``. Fisheye: corners undistorted to normalised coordinates
@@ -68,7 +68,8 @@ class ImageBoardSettings:
         refine_full_res: after a downscaled find, search again at full resolution on a crop
             around the board (more accurate corners); falls back to the upscaled ones.
         sb_flags: ``cv2.findChessboardCornersSB`` flags (int).
-        try_exhaustive: when nothing is found, retry with ``CALIB_CB_EXHAUSTIVE`` (slow).
+        try_exhaustive: when nothing is found, retry with ``CALIB_CB_EXHAUSTIVE`` (slow:
+            several seconds on a 2-Mpixel image; never needed on the ACFR captures).
         try_transposed: when nothing is found, retry with the pattern size transposed
             (``inner_corners`` written as (height, width)); the corners are re-ordered to the
             board's (width, height) layout.
@@ -84,7 +85,7 @@ class ImageBoardSettings:
     detect_max_side_px: int = 1000
     refine_full_res: bool = True
     sb_flags: int = SB_FLAGS_DEFAULT
-    try_exhaustive: bool = True
+    try_exhaustive: bool = False
     try_transposed: bool = True
     partial_pattern: tuple[int, int] | None = (3, 3)
     border_margin_px: float = 2.0
@@ -243,9 +244,12 @@ def find_board_corners(
             method = f"{method}-{'fullres' if fine is not None else f'x{scale:.2f}'}"
             break
     if corners is None:
-        attempts = [(flags, t) for t in orientations]
+        # full image at full resolution (the transposed pattern only if not tried above:
+        # each full-resolution search of a large image costs about a second)
+        full_orientations = [False] if scale < 1.0 else orientations
+        attempts = [(flags, t) for t in full_orientations]
         if settings.try_exhaustive and not flags & cv2.CALIB_CB_EXHAUSTIVE:
-            attempts += [(flags | cv2.CALIB_CB_EXHAUSTIVE, t) for t in orientations]
+            attempts += [(flags | cv2.CALIB_CB_EXHAUSTIVE, t) for t in full_orientations]
         for attempt_flags, transposed in attempts:
             corners, method = _search(gray, board, attempt_flags, transposed)
             if corners is not None:

@@ -210,6 +210,7 @@ class Detector:
                 "overlap": s.tile.overlap,
                 "full_image": s.tile.full_image,
                 "aspect_threshold": s.tile.aspect_threshold,
+                "max_tiles": s.tile.max_tiles,
             },
         }
 

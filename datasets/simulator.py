@@ -573,7 +573,7 @@ class SimCapture:
     n_board_rings: int
 
     def summary(self) -> dict:
-        centre = self.T_cam_board[:3, :3] @ np.zeros(3) + self.T_cam_board[:3, 3]
+        centre = self.T_cam_board[:3, 3]
         line_of_sight = centre / np.linalg.norm(centre)
         view_angle = np.degrees(np.arccos(np.clip(self.T_cam_board[:3, 2] @ line_of_sight, -1, 1)))
         return {
@@ -584,6 +584,20 @@ class SimCapture:
             "board_distance_m": round(float(np.linalg.norm(centre)), 4),
             "board_view_angle_deg": round(float(view_angle), 3),
         }
+
+
+def board_features(board: Board, T_sensor_board: np.ndarray, frame: str) -> dict:
+    """The true board as a sensor's feature extractor should find it (cf.
+    :class:`lidarcam.calibration.features.ImageBoard` / ``LidarBoard``), ``frame`` names the
+    keys: ``board_center_<frame>`` (3,) backing-board centre, ``board_normal_<frame>`` (3,)
+    unit normal pointing towards the sensor, ``board_corners_<frame>`` (4, 3) backing-board
+    corners in :meth:`Board.outer_corner_points` order (metres)."""
+    R, t = T_sensor_board[:3, :3], T_sensor_board[:3, 3]
+    return {
+        f"board_center_{frame}": R @ board.board_center + t,
+        f"board_normal_{frame}": -R[:, 2],
+        f"board_corners_{frame}": board.outer_corner_points() @ R.T + t,
+    }
 
 
 @dataclass
@@ -825,6 +839,8 @@ def simulate_captures(
             "corners_px": f"ground_truth/{cap.name}_corners_px.npy",
             "T_cam_board": cap.T_cam_board,
             "T_lidar_board": cap.T_lidar_board,
+            **board_features(sim.board, cap.T_cam_board, "cam"),
+            **board_features(sim.board, cap.T_lidar_board, "lidar"),
         }
         poses.append(entry)
     write_yaml(out / GROUND_TRUTH_FILE, sim.ground_truth(poses))
@@ -834,8 +850,8 @@ def simulate_captures(
 
 
 def read_ground_truth(folder: str | os.PathLike) -> dict:
-    """Read ``ground_truth.yaml`` of a simulated capture folder, with the transforms as
-    (4, 4) float64 arrays and each pose's ``board_indices`` / ``corners_px`` loaded.
+    """Read ``ground_truth.yaml`` of a simulated capture folder, with the transforms and board
+    features as float64 arrays and each pose's ``board_indices`` / ``corners_px`` loaded.
 
     Raises:
         DataError: no or malformed ground truth.
@@ -853,6 +869,11 @@ def read_ground_truth(folder: str | os.PathLike) -> dict:
         for pose in data["poses"]:
             for key in ("T_cam_board", "T_lidar_board"):
                 pose[key] = np.asarray(pose[key], float).reshape(4, 4)
+            for frame in ("cam", "lidar"):
+                for key in (f"board_center_{frame}", f"board_normal_{frame}"):
+                    pose[key] = np.asarray(pose[key], float).reshape(3)
+                key = f"board_corners_{frame}"
+                pose[key] = np.asarray(pose[key], float).reshape(4, 3)
             pose["board_indices"] = np.load(folder / pose["board_indices"])
             pose["corners_px"] = np.load(folder / pose["corners_px"])
     except (KeyError, ValueError, TypeError, OSError) as exc:

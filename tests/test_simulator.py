@@ -342,6 +342,12 @@ def test_capture_folder_round_trip(tmp_path):
         np.testing.assert_allclose(
             pose["T_lidar_board"], invert_transform(truth["T_cam_lidar"]) @ pose["T_cam_board"]
         )
+        normal, centre = np.asarray(pose["board_normal_lidar"]), pose["board_center_lidar"]
+        assert normal @ np.asarray(centre) < 0  # points towards the LiDAR
+        board_pts = cap.cloud.xyz[cap.board_indices]
+        assert np.abs((board_pts - centre) @ normal).max() < 5 * 0.03
+        corners_cam = np.asarray(pose["board_corners_cam"])
+        np.testing.assert_allclose(corners_cam.mean(axis=0), pose["board_center_cam"], atol=1e-9)
         image = cv2.imread(str(out / pose["image"]), cv2.IMREAD_GRAYSCALE)
         camera.check_image(image)
         np.testing.assert_array_equal(image, cap.image[:, :, 0])

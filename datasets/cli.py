@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
 
 log = logging.getLogger(__name__)
 
@@ -89,12 +90,13 @@ def run_simulate(args) -> int:
         settings = settings_from_args(
             args, Board.from_file(args.board) if args.board else ACFR_BOARD
         )
+    camera = Path(settings.camera_file).name if settings.camera_file else settings.camera
     quiet = logging.getLogger().getEffectiveLevel() > logging.INFO
     result = simulate_captures(settings, args.out, overwrite=args.overwrite, progress=not quiet)
     rings = [p["n_board_rings"] for p in result.poses]
     points = [p["n_board_points"] for p in result.poses]
     print(
-        f"simulate: {len(result.poses)} captures ({settings.lidar}, {settings.camera}, range "
+        f"simulate: {len(result.poses)} captures ({settings.lidar}, {camera}, range "
         f"noise {settings.noise_m:.3f} m) in {result.out_dir} in {result.seconds:.1f} s; board "
         f"rings {min(rings)}-{max(rings)}, board points {min(points)}-{max(points)}"
     )

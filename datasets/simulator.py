@@ -870,10 +870,10 @@ def read_ground_truth(folder: str | os.PathLike) -> dict:
             for key in ("T_cam_board", "T_lidar_board"):
                 pose[key] = np.asarray(pose[key], float).reshape(4, 4)
             for frame in ("cam", "lidar"):
-                for key in (f"board_center_{frame}", f"board_normal_{frame}"):
-                    pose[key] = np.asarray(pose[key], float).reshape(3)
-                key = f"board_corners_{frame}"
-                pose[key] = np.asarray(pose[key], float).reshape(4, 3)
+                for key, shape in (("center", (3,)), ("normal", (3,)), ("corners", (4, 3))):
+                    key = f"board_{key}_{frame}"
+                    if key in pose:  # absent in folders of earlier simulator versions
+                        pose[key] = np.asarray(pose[key], float).reshape(shape)
             pose["board_indices"] = np.load(folder / pose["board_indices"])
             pose["corners_px"] = np.load(folder / pose["corners_px"])
     except (KeyError, ValueError, TypeError, OSError) as exc:

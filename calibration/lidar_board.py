@@ -57,6 +57,8 @@ log = logging.getLogger(__name__)
 REASON_NO_BOARD = "no plane of the board's size"
 REASON_FEW_RINGS = "too few rings on the board"
 REASON_FEW_POINTS = "too few points on the board"
+MAX_TRIM_SHARED_RINGS = 0.25  # share of trimmed-off points allowed on the board's rings
+GROUND_CLEARANCE_M = 0.2  # a candidate whose rectangle comes closer to the ground ranks lower
 
 
 @dataclass(frozen=True)
@@ -96,6 +98,8 @@ class LidarBoardSettings:
             are re-selected for the final fit.
         max_refined_candidates: how many candidates that pass the screening fit (grid
             angles only) get the full rectangle fit.
+        max_trim_diameter_m: a planar piece too large for the board but at most this
+            across (a board on its stand, or held) is cut to its densest w x h window.
         hint_max_angle_deg: with ``T_lidar_cam_hint``, candidates further than this from
             the camera's optical axis are ignored.
         seed: RANSAC seed (results are deterministic).
@@ -116,7 +120,7 @@ class LidarBoardSettings:
     min_cluster_points: int = 15
     max_cluster_extent_m: float = 6.0
     plane_threshold_m: float = 0.05
-    ransac_iterations: int = 150
+    ransac_iterations: int = 100
     max_planes_per_cluster: int = 3
     size_tolerance_m: float = 0.08
     max_edge_rms_m: float = 0.05
@@ -127,6 +131,7 @@ class LidarBoardSettings:
     rectangle_loss_scale_m: float = 0.01
     inside_margin_m: float = 0.04
     max_refined_candidates: int = 4
+    max_trim_diameter_m: float = 3.0
     hint_max_angle_deg: float = 80.0
     seed: int = 0
 
@@ -218,6 +223,29 @@ def rectangle_sdf(q: np.ndarray, centre: np.ndarray, theta: float, half: np.ndar
     return outside + inside
 
 
+def _sdf_jacobian(q, centre, theta, half, outside_only: bool) -> np.ndarray:
+    """(N, 3) derivatives of :func:`rectangle_sdf` w.r.t. (cx, cy, theta).
+
+    With outside_only, the derivatives of max(sdf, 0) (zero for points inside).
+    """
+    c, s = np.cos(theta), np.sin(theta)
+    d = q - centre
+    x = d[:, 0] * c + d[:, 1] * s
+    y = -d[:, 0] * s + d[:, 1] * c
+    ax = np.abs(x) - half[0]
+    ay = np.abs(y) - half[1]
+    ox, oy = np.maximum(ax, 0.0), np.maximum(ay, 0.0)
+    out = np.hypot(ox, oy)
+    outside = out > 0
+    safe = np.where(outside, out, 1.0)
+    gx = np.where(outside, np.sign(x) * ox / safe, np.where(ax >= ay, np.sign(x), 0.0))
+    gy = np.where(outside, np.sign(y) * oy / safe, np.where(ax >= ay, 0.0, np.sign(y)))
+    if outside_only:
+        gx, gy = gx * outside, gy * outside
+    # x = dx c + dy s, y = -dx s + dy c, (dx, dy) = q - centre
+    return np.stack([-gx * c + gy * s, -gx * s - gy * c, gx * y - gy * x], axis=1)
+
+
 def _rotate(q: np.ndarray, theta: float) -> np.ndarray:
     """2-D points (N, 2) expressed in axes rotated by theta."""
     c, s = np.cos(theta), np.sin(theta)
@@ -307,6 +335,13 @@ def fit_rectangle_2d(
         r_prior = prior_weight * (centre - prior)
         return np.concatenate([r_edge, r_in, r_prior])
 
+    def jacobian(params: np.ndarray, prior: np.ndarray) -> np.ndarray:
+        centre, theta = params[:2], params[2]
+        j_edge = _sdf_jacobian(edges_q, centre, theta, half, outside_only=False)
+        j_in = inside_weight * _sdf_jacobian(points_q, centre, theta, half, outside_only=True)
+        j_prior = np.array([[prior_weight, 0.0, 0.0], [0.0, prior_weight, 0.0]])
+        return np.vstack([j_edge, j_in, j_prior])
+
     starts = _grid_starts(edges_q, points_q, half, loss_scale_m, inside_weight, angle_step_deg)
     if n_refine <= 0:
         best = (0.0, np.r_[starts[0][2], starts[0][1]])
@@ -314,7 +349,12 @@ def fit_rectangle_2d(
         best = None
         for _, theta0, c0 in starts[:n_refine]:
             sol = least_squares(
-                residuals, np.r_[c0, theta0], args=(c0,), loss="soft_l1", f_scale=loss_scale_m
+                residuals,
+                np.r_[c0, theta0],
+                jac=jacobian,
+                args=(c0,),
+                loss="soft_l1",
+                f_scale=loss_scale_m,
             )
             if best is None or sol.cost < best[0]:
                 best = (sol.cost, sol.x)
@@ -346,7 +386,7 @@ def ring_edge_points(
     true edge: the edge is somewhere between the last point on the board and the next
     sample, which missed it, i.e. uniformly within one azimuth step beyond the end point.
     Each end point is therefore moved outward, along the ring's direction in the plane, by
-    ``compensation`` (0.5 = the mean offset) times the ring's median in-plane point spacing;
+    ``compensation`` (0.5 = the mean offset) times the ring's mean in-plane point spacing;
     the remaining error is uniform in +/- half a step (std step / sqrt(12)).
 
     Args:
@@ -360,32 +400,39 @@ def ring_edge_points(
         ring_spacing_m)`` where ring_spacing_m is the median in-plane distance between
         consecutive rings (nan with fewer than 2 rings).
     """
-    edges, index, lines = [], [], []
-    for ring in np.unique(rings):
-        members = np.flatnonzero(rings == ring)
-        if len(members) < 2:
-            continue
-        members = members[np.argsort(azimuth[members])]
-        q = points_q[members]
-        step = float(np.median(np.linalg.norm(np.diff(q, axis=0), axis=1)))
-        direction = q[-1] - q[0]
-        length = np.linalg.norm(direction)
-        if length < 1e-9:
-            continue
-        direction = direction / length
-        edges.append(q[0] - compensation * step * direction)
-        edges.append(q[-1] + compensation * step * direction)
-        index += [members[0], members[-1]]
-        lines.append((q.mean(axis=0), direction))
-    if not edges:
+    order = np.lexsort((azimuth, rings))
+    r_sorted = rings[order]
+    first = np.flatnonzero(np.r_[True, r_sorted[1:] != r_sorted[:-1]])
+    last = np.r_[first[1:] - 1, len(order) - 1]
+    count = last - first + 1
+    keep = count >= 2
+    first, last, count = first[keep], last[keep], count[keep]
+    q_first, q_last = points_q[order[first]], points_q[order[last]]
+    direction = q_last - q_first
+    length = np.linalg.norm(direction, axis=1)
+    ok = length > 1e-9
+    first, last, count = first[ok], last[ok], count[ok]
+    q_first, q_last, direction, length = q_first[ok], q_last[ok], direction[ok], length[ok]
+    if len(first) == 0:
         return np.zeros((0, 2)), np.zeros(0, np.int64), float("nan")
+    direction = direction / length[:, None]
+    # Mean in-plane spacing of the ring's samples (run length / gaps): the azimuth step.
+    shift = (compensation * length / (count - 1))[:, None] * direction
+    edges = np.empty((2 * len(first), 2))
+    edges[0::2] = q_first - shift
+    edges[1::2] = q_last + shift
+    index = np.empty(2 * len(first), np.int64)
+    index[0::2], index[1::2] = order[first], order[last]
     spacing = float("nan")
-    if len(lines) >= 2:
-        mean_dir = np.mean([d if d @ lines[0][1] >= 0 else -d for _, d in lines], axis=0)
+    if len(first) >= 2:
+        ref = direction[0]
+        signs = np.where(direction @ ref >= 0, 1.0, -1.0)
+        mean_dir = (direction * signs[:, None]).mean(axis=0)
         across = np.array([-mean_dir[1], mean_dir[0]]) / np.linalg.norm(mean_dir)
-        offsets = np.sort([c @ across for c, _ in lines])
+        centres = (q_first + q_last) / 2.0
+        offsets = np.sort(centres @ across)
         spacing = float(np.median(np.diff(offsets)))
-    return np.array(edges), np.array(index, np.int64), spacing
+    return edges, index, spacing
 
 
 # ---------------------------------------------------------------- candidates
@@ -411,6 +458,7 @@ class _Candidate:
     centre: np.ndarray
     hull_q: np.ndarray | None = None
     refined: bool = False
+    cluster_size: int = 0
 
     @property
     def n_points(self) -> int:
@@ -454,6 +502,7 @@ def _evaluate(
     settings: LidarBoardSettings,
     up: np.ndarray,
     n_refine: int = 0,
+    trim: bool = True,
 ) -> _Candidate:
     """Plane, rings, edges, rectangle (screening fit unless n_refine) and size checks."""
     pts = points[index]
@@ -497,6 +546,30 @@ def _evaluate(
     # ``spacing`` apart: cheap, and most pieces of the scene fail them.
     if diameter > np.hypot(w, h) + tol or width > min(w, h) + tol:
         cand.size_reason = f"too large (diameter {diameter:.2f} m, width {width:.2f} m)"
+        if trim and diameter <= settings.max_trim_diameter_m:
+            # A board on a stand, or held by a hand: keep the points of the densest w x h
+            # window of the plane and evaluate those.
+            keep = _densest_window(q, (w, h), settings.inside_margin_m)
+            # What is cut off must lie on other scan lines (a stand below the board), not
+            # continue the board's own rings (a wall cut into a board-sized piece).
+            cut_rings = np.isin(rings[~keep], np.unique(rings[keep]))
+            if (
+                settings.min_cluster_points <= keep.sum() < len(q)
+                and cut_rings.mean() <= MAX_TRIM_SHARED_RINGS
+            ):
+                trimmed = _evaluate(
+                    points,
+                    index[keep],
+                    cluster,
+                    ring_field,
+                    board,
+                    settings,
+                    up,
+                    n_refine,
+                    trim=False,
+                )
+                if trimmed.hull_q is not None:
+                    return trimmed
         return cand
     if diameter < max(w, h) - allowance:
         cand.size_reason = f"too small (diameter {diameter:.2f} m)"
@@ -504,6 +577,37 @@ def _evaluate(
     cand.hull_q = hull_q
     _fit_check(cand, board, settings, n_refine)
     return cand
+
+
+def _densest_window(
+    q: np.ndarray, size_wh_m: tuple[float, float], margin_m: float, bin_m: float = 0.025
+) -> np.ndarray:
+    """(N,) bool: the 2-D points inside the w x h window (any angle, 5 deg steps) that holds
+    the most points, grown by ``margin_m``; among equally full placements, the middle one.
+
+    Counts come from a 2-D histogram and its summed-area table, per angle.
+    """
+    w, h = size_wh_m
+    nw, nh = max(int(round(w / bin_m)), 1), max(int(round(h / bin_m)), 1)
+    best = (-1, 0.0, np.zeros(2))
+    for theta in np.radians(np.arange(0.0, 180.0, 5.0)):
+        r = _rotate(q, theta)
+        lo = r.min(axis=0) - bin_m
+        ij = np.floor((r - lo) / bin_m).astype(np.int64)
+        shape = (max(ij[:, 0].max() + 2, nw + 1), max(ij[:, 1].max() + 2, nh + 1))
+        hist = np.zeros(shape, np.int64)
+        np.add.at(hist, (ij[:, 0], ij[:, 1]), 1)
+        sat = np.zeros((shape[0] + 1, shape[1] + 1), np.int64)
+        sat[1:, 1:] = hist.cumsum(axis=0).cumsum(axis=1)
+        counts = sat[nw:, nh:] - sat[:-nw, nh:] - sat[nw:, :-nh] + sat[:-nw, :-nh]
+        top = int(counts.max())
+        if top > best[0]:
+            ties = np.argwhere(counts == top).mean(axis=0)  # window start bins
+            start = lo + ties * bin_m
+            best = (top, theta, start + np.array([nw, nh]) * bin_m / 2.0)
+    _, theta, centre_rot = best
+    r = _rotate(q, theta) - centre_rot
+    return np.all(np.abs(r) <= np.array([w, h]) / 2.0 + margin_m, axis=1)
 
 
 def _fit_check(cand: _Candidate, board: Board, settings: LidarBoardSettings, n_refine: int):
@@ -533,22 +637,24 @@ def _fit_check(cand: _Candidate, board: Board, settings: LidarBoardSettings, n_r
 
 
 def _ground_mask(points: np.ndarray, settings: LidarBoardSettings, up: np.ndarray, rng):
-    """(N,) bool: points on (or below) the ground plane; all False when no ground is found."""
+    """(N,) bool points on (or below) the ground plane, and the plane (normal up, d) or
+    None (then the mask is all False)."""
     height = points @ up
     below = height < -settings.ground_min_depth_m
     if below.sum() < 3:
-        return np.zeros(len(points), bool)
+        return np.zeros(len(points), bool), None
     # Lowest points of each x-y cell (in the plane perpendicular to up) are ground candidates.
     e = plane_basis(up, np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0, 1.0, 0]))
     cells = np.floor((points @ e.T) / settings.ground_cell_m).astype(np.int64)
-    _, cell_id = np.unique(cells, axis=0, return_inverse=True)
-    cell_id = cell_id.ravel()
+    cells -= cells.min(axis=0)
+    key = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
+    _, cell_id = np.unique(key, return_inverse=True)
     cell_min = np.full(cell_id.max() + 1, np.inf)
     np.minimum.at(cell_min, cell_id, height)
     lowest = below & (height < cell_min[cell_id] + settings.ground_threshold_m)
     cand = np.flatnonzero(lowest)
     if len(cand) < 3:
-        return np.zeros(len(points), bool)
+        return np.zeros(len(points), bool), None
     fit = fit_plane_ransac(
         points[cand],
         settings.ground_threshold_m,
@@ -558,18 +664,23 @@ def _ground_mask(points: np.ndarray, settings: LidarBoardSettings, up: np.ndarra
         max_tilt_deg=settings.ground_max_tilt_deg,
     )
     if fit is None or fit[2].sum() < settings.min_cluster_points:
-        return np.zeros(len(points), bool)
+        return np.zeros(len(points), bool), None
     normal, d, _ = fit
     if normal @ up < 0:
         normal, d = -normal, -d
     if -d < settings.ground_min_depth_m:  # the plane must pass below the sensor
-        return np.zeros(len(points), bool)
-    return points @ normal - d < settings.ground_threshold_m
+        return np.zeros(len(points), bool), None
+    return points @ normal - d < settings.ground_threshold_m, (normal, float(d))
 
 
 def _candidates(points, labels, n_clusters, ring_field, board, settings, up, rng):
     """Evaluate every planar piece of every plausible cluster."""
     min_side = min(board.board_size_m)
+    board_diag = float(np.hypot(*board.board_size_m)) + settings.size_tolerance_m
+    tol_az = np.radians(settings.cluster_azimuth_tolerance_deg)
+    tol_el = np.radians(settings.cluster_elevation_tolerance_deg)
+    tol_r = settings.cluster_range_tolerance_m
+    gap_deg = settings.ring_gap_deg
     sizes = np.bincount(labels, minlength=n_clusters)
     order = np.argsort(labels, kind="stable")
     starts = np.concatenate([[0], np.cumsum(sizes)])
@@ -579,6 +690,9 @@ def _candidates(points, labels, n_clusters, ring_field, board, settings, up, rng
         pts = points[members]
         diag = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
         if diag < 0.5 * min_side or diag > settings.max_cluster_extent_m:
+            continue
+        rings = _rings_of(pts, None if ring_field is None else ring_field[members], gap_deg)
+        if len(np.unique(rings)) < 2:  # one scan line cannot give a board
             continue
         remaining = np.arange(len(members))
         for _ in range(settings.max_planes_per_cluster):
@@ -591,19 +705,23 @@ def _candidates(points, labels, n_clusters, ring_field, board, settings, up, rng
                 break
             inliers = remaining[fit[2]]
             remaining = remaining[~fit[2]]
-            piece_labels, n_pieces = scan_clusters(
-                pts[inliers],
-                np.radians(settings.cluster_azimuth_tolerance_deg),
-                np.radians(settings.cluster_elevation_tolerance_deg),
-                settings.cluster_range_tolerance_m,
-            )
-            for piece in range(n_pieces):
-                sel = inliers[piece_labels == piece]
-                if len(sel) < settings.min_cluster_points:
-                    break  # pieces are ordered by size
-                out.append(
-                    _evaluate(points, members[sel], cluster, ring_field, board, settings, up)
-                )
+            sub = pts[inliers]
+            diag = float(np.linalg.norm(sub.max(axis=0) - sub.min(axis=0)))
+            if diag < 0.5 * min_side:
+                continue
+            if diag <= board_diag:  # board-sized already: no need to split it
+                pieces = [inliers]
+            else:  # the plane may cut through several objects: split into connected pieces
+                piece_labels, n_pieces = scan_clusters(sub, tol_az, tol_el, tol_r)
+                sizes_p = np.bincount(piece_labels, minlength=n_pieces)
+                pieces = [
+                    inliers[piece_labels == k]
+                    for k in np.flatnonzero(sizes_p >= settings.min_cluster_points)
+                ]
+            for sel in pieces:
+                cand = _evaluate(points, members[sel], cluster, ring_field, board, settings, up)
+                cand.cluster_size = len(members)
+                out.append(cand)
     return out
 
 
@@ -625,8 +743,8 @@ def _parse_hint(board_hint_lidar) -> tuple[np.ndarray | None, np.ndarray | None]
     )
 
 
-def _score(cand: _Candidate, board: Board, hint_centre, hint_normal) -> float:
-    """Lower is better: distance to the hint when given, else size and shape mismatch."""
+def _score(cand: _Candidate, board: Board, hint_centre, hint_normal, ground_plane) -> float:
+    """Lower is better: distance to the hint when given, else shape fit and plausibility."""
     if hint_centre is not None:
         score = float(np.linalg.norm(cand.centre - hint_centre))
         if hint_normal is not None:
@@ -634,8 +752,17 @@ def _score(cand: _Candidate, board: Board, hint_centre, hint_normal) -> float:
         return score
     # Every passing candidate has the board's size within tolerance: rank by how well the
     # edges fit the rectangle, favouring candidates crossed by many rings (a chance match
-    # of a few scan lines is far likelier than one of ten).
-    return cand.rect.edge_rms_m + 0.1 / max(cand.n_rings, 1)
+    # of a few scan lines is far likelier than one of ten), standing free (a board is alone
+    # in its cluster but for a stand or a hand; a box face comes with its other faces) and
+    # clear of the ground (a board is held or mounted; boxes and wall pieces stand on it).
+    score = cand.rect.edge_rms_m + 0.1 / max(cand.n_rings, 1)
+    score += 0.03 * (1.0 - cand.n_points / max(cand.cluster_size, 1))
+    if ground_plane is not None:
+        corners = _corners(cand, board)
+        clearance = float(np.min(corners @ ground_plane[0] - ground_plane[1]))
+        if clearance < GROUND_CLEARANCE_M:
+            score += 0.05
+    return score
 
 
 def _refine(points, cand: _Candidate, cluster_members, ring_field, board, settings, up):
@@ -651,6 +778,7 @@ def _refine(points, cand: _Candidate, cluster_members, ring_field, board, settin
     if len(sel) < max(settings.min_points, 3):
         return cand
     refined = _evaluate(points, sel, cand.cluster, ring_field, board, settings, up, n_refine=2)
+    refined.cluster_size = cand.cluster_size
     return refined if refined.rect is not None and refined.size_ok else cand
 
 
@@ -704,8 +832,9 @@ def detect_lidar_board(
         lo, hi = np.asarray(settings.region_lidar, dtype=np.float64)
         keep &= np.all((xyz >= lo) & (xyz <= hi), axis=1)
     work = np.flatnonzero(keep)
+    ground_plane = None
     if settings.remove_ground and len(work) >= 3:
-        ground = _ground_mask(xyz[work], settings, up, rng)
+        ground, ground_plane = _ground_mask(xyz[work], settings, up, rng)
         work = work[~ground]
     if len(work) < settings.min_cluster_points:
         raise CaptureRejected(f"{REASON_NO_BOARD} (only {len(work)} points left after filtering)")
@@ -735,7 +864,7 @@ def detect_lidar_board(
     # Screening fits passed: refine the most promising few (full rectangle fit), re-check.
     screened = sorted(
         (c for c in cands if c.size_ok),
-        key=lambda c: (not enough(c), _score(c, board, hint_centre, hint_normal)),
+        key=lambda c: (not enough(c), _score(c, board, hint_centre, hint_normal, ground_plane)),
     )[: settings.max_refined_candidates]
     for c in screened:
         _fit_check(c, board, settings, n_refine=2)
@@ -743,7 +872,7 @@ def detect_lidar_board(
     good = [c for c in sized if enough(c)]
     if not good:
         raise CaptureRejected(_rejection_reason(cands, sized, board, settings))
-    best = min(good, key=lambda c: _score(c, board, hint_centre, hint_normal))
+    best = min(good, key=lambda c: _score(c, board, hint_centre, hint_normal, ground_plane))
     members = np.flatnonzero(labels == best.cluster)
     best = _refine(points, best, members, ring_field, board, settings, up)
     return _to_lidar_board(points, work, best, board)
@@ -770,14 +899,19 @@ def _rejection_reason(cands, sized, board: Board, settings: LidarBoardSettings) 
     )
 
 
-def _to_lidar_board(points, work, cand: _Candidate, board: Board) -> LidarBoard:
+def _corners(cand: _Candidate, board: Board) -> np.ndarray:
+    """(4, 3) corners of the candidate's fitted rectangle, counter-clockwise seen from the
+    sensor (in (e1, e2) with e1 x e2 = normal, which points to the sensor)."""
     w, h = board.board_size_m
-    rect = cand.rect
     local = np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]])
-    c, s = np.cos(rect.theta_rad), np.sin(rect.theta_rad)
-    rot = np.array([[c, -s], [s, c]])
-    corners_q = rect.centre + local @ rot.T  # counter-clockwise in (e1, e2), e1 x e2 = normal
-    corners = cand.origin + corners_q @ cand.basis
+    c, s = np.cos(cand.rect.theta_rad), np.sin(cand.rect.theta_rad)
+    corners_q = cand.rect.centre + local @ np.array([[c, -s], [s, c]]).T
+    return cand.origin + corners_q @ cand.basis
+
+
+def _to_lidar_board(points, work, cand: _Candidate, board: Board) -> LidarBoard:
+    rect = cand.rect
+    corners = _corners(cand, board)
     edges = cand.origin + cand.edges_q @ cand.basis
     index = np.sort(cand.index)
     return LidarBoard(

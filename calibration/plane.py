@@ -75,7 +75,7 @@ def fit_plane_ransac(
     if len(normals) == 0:
         return None
     d = np.einsum("ij,ij->i", normals, p0)
-    eval_idx = rng.choice(n, size=min(n, max_eval_points), replace=False)
+    eval_idx = np.arange(n) if n <= max_eval_points else rng.integers(0, n, max_eval_points)
     dist = np.abs(points[eval_idx] @ normals.T - d)  # (M, K)
     best = int(np.argmax((dist < threshold_m).sum(axis=0)))
     normal, d_best = normals[best], float(d[best])

@@ -1,0 +1,432 @@
+"""LiDAR-side board detection: synthetic 16-beam sweeps (recovery, rejections, hints,
+validation), the helpers (rectangle fit, ring edges, rings from elevation), the simulator
+and one real ACFR VLP-16 sweep."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import shared_path
+
+from lidarcam.calibration.board import Board
+from lidarcam.calibration.features import CaptureRejected
+from lidarcam.calibration.lidar_board import (
+    LidarBoardSettings,
+    detect_lidar_board,
+    fit_rectangle_2d,
+    rectangle_sdf,
+    ring_edge_points,
+)
+from lidarcam.calibration.plane import fit_plane_ransac, rings_from_elevation, scan_clusters
+from lidarcam.clouds import PointCloud
+from lidarcam.errors import ConfigError, DataError
+
+BOARD = Board((5, 7), 0.095, (0.61, 0.85))
+VLP16_ELEVATIONS_DEG = np.arange(-15.0, 16.0, 2.0)
+GROUND_Z = -1.2
+
+
+# ---------------------------------------------------------------- a tiny ray caster
+
+
+@dataclasses.dataclass
+class Rect:
+    """A rectangle in the LiDAR frame: centre, unit in-plane axes u, v, half sizes."""
+
+    centre: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    half_u: float
+    half_v: float
+
+    @property
+    def normal(self) -> np.ndarray:
+        return np.cross(self.u, self.v)
+
+    def corners(self) -> np.ndarray:
+        s = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+        return np.array(
+            [self.centre + a * self.half_u * self.u + b * self.half_v * self.v for a, b in s]
+        )
+
+
+def board_rect(
+    centre, yaw_deg: float = 0.0, roll_deg: float = 0.0, size=BOARD.board_size_m
+) -> Rect:
+    """A board facing the sensor, turned by yaw about the vertical and roll in its plane."""
+    centre = np.asarray(centre, dtype=np.float64)
+    towards = -centre / np.linalg.norm(centre)
+    yaw = np.radians(yaw_deg)
+    rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    normal = rz @ np.array([towards[0], towards[1], 0.0])
+    normal /= np.linalg.norm(normal)
+    up = np.array([0.0, 0.0, 1.0])
+    horiz = np.cross(up, normal)
+    roll = np.radians(roll_deg)
+    u = np.cos(roll) * horiz + np.sin(roll) * up
+    v = -np.sin(roll) * horiz + np.cos(roll) * up
+    return Rect(centre, u, v, size[0] / 2, size[1] / 2)
+
+
+def room(ahead_m: float = 7.0) -> list[Rect]:
+    """Walls ahead, 5 m to the left and right, and a 0.4 m box (two faces) on the ground."""
+    x, y, z = np.eye(3)
+    box = np.array([2.0, -3.0, GROUND_Z + 0.2])
+    return [
+        Rect(np.array([ahead_m, 0.0, 0.3]), y, z, 8.0, 1.5),
+        Rect(np.array([0.0, 5.0, 0.3]), x, z, 8.0, 1.5),
+        Rect(np.array([0.0, -5.0, 0.3]), x, z, 8.0, 1.5),
+        Rect(box - 0.2 * x, y, z, 0.2, 0.2),
+        Rect(box + 0.2 * y, x, z, 0.2, 0.2),
+    ]
+
+
+def sweep(
+    objects: list[Rect],
+    rng: np.random.Generator,
+    noise_m: float = 0.01,
+    azimuth_step_deg: float = 0.2,
+    with_ring: bool = True,
+) -> tuple[PointCloud, np.ndarray]:
+    """Ray-cast a 16-beam sweep; returns the cloud and the object id per point (-1 ground)."""
+    az = np.radians(np.arange(0.0, 360.0, azimuth_step_deg) + rng.uniform(0, azimuth_step_deg))
+    el = np.radians(VLP16_ELEVATIONS_DEG)
+    ee, aa = np.meshgrid(el, az, indexing="ij")
+    ring = np.repeat(np.arange(len(el)), len(az))
+    dirs = np.stack([np.cos(ee) * np.cos(aa), np.cos(ee) * np.sin(aa), np.sin(ee)], -1).reshape(
+        -1, 3
+    )
+    t_best = np.full(len(dirs), np.inf)
+    hit = np.full(len(dirs), -2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_ground = np.where(dirs[:, 2] < 0, GROUND_Z / dirs[:, 2], np.inf)
+    better = t_ground < t_best
+    t_best[better], hit[better] = t_ground[better], -1
+    for k, obj in enumerate(objects):
+        n = obj.normal
+        denom = dirs @ n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (obj.centre @ n) / denom
+        p = dirs * t[:, None] - obj.centre
+        inside = (np.abs(p @ obj.u) <= obj.half_u) & (np.abs(p @ obj.v) <= obj.half_v)
+        better = inside & (t > 0.3) & (t < t_best)
+        t_best[better], hit[better] = t[better], k
+    keep = np.isfinite(t_best) & (t_best < 30.0)
+    r = t_best[keep] + rng.normal(0.0, noise_m, keep.sum())
+    xyz = dirs[keep] * r[:, None]
+    fields = {"intensity": np.full(len(xyz), 50.0, np.float32)}
+    if with_ring:
+        fields["ring"] = ring[keep].astype(np.uint16)
+    return PointCloud(xyz, fields, "synthetic"), hit[keep]
+
+
+def normal_error_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(b), -1, 1))))
+
+
+def corner_error_m(found: np.ndarray, true: np.ndarray) -> float:
+    """Largest corner distance, best over the 4 cyclic shifts of the (same-handed) order."""
+    return min(np.linalg.norm(np.roll(found, k, axis=0) - true, axis=1).max() for k in range(4))
+
+
+# ---------------------------------------------------------------- recovery
+
+
+@pytest.mark.parametrize(
+    "centre, yaw_deg, roll_deg",
+    [
+        ((2.5, 0.3, -0.1), 0.0, 0.0),  # upright, facing the sensor
+        ((3.0, -0.8, 0.0), 20.0, 45.0),  # the usual 45 degree diamond, turned
+        ((4.5, 1.5, 0.2), -30.0, 30.0),  # far, few rings
+        ((-2.5, 1.0, 0.0), 10.0, 90.0),  # behind the sensor, on its side
+    ],
+)
+def test_recovers_board_pose_in_a_16_beam_sweep(centre, yaw_deg, roll_deg):
+    rng = np.random.default_rng(7)
+    true = board_rect(centre, yaw_deg, roll_deg)
+    cloud, hit = sweep([true, *room()], rng)
+    found = detect_lidar_board(cloud, BOARD)
+    assert np.linalg.norm(found.center_lidar - true.centre) <= 0.02
+    n_true = true.normal if true.normal @ true.centre < 0 else -true.normal
+    assert normal_error_deg(found.normal_lidar, n_true) <= 1.0
+    assert found.normal_lidar @ found.center_lidar < 0  # points to the LiDAR
+    assert (
+        corner_error_m(found.corners_lidar, true.corners()) <= 0.04
+        or corner_error_m(found.corners_lidar, true.corners()[::-1]) <= 0.04
+    )
+    w, h = found.size_m
+    assert 0.61 - 0.08 - 0.6 < w < 0.61 + 0.08 and 0.85 - 0.08 - 0.6 < h < 0.85 + 0.08
+    board_idx = np.flatnonzero(hit == 0)
+    assert np.isin(found.indices, board_idx).mean() >= 0.99  # what we took is board
+    assert np.isin(board_idx, found.indices).mean() >= 0.95  # and we took most of it
+    np.testing.assert_allclose(found.points, cloud.xyz[found.indices])
+    assert found.n_rings >= 3 and found.fit_rms_m < 0.02
+    # corners counter-clockwise seen from the sensor (normal towards the viewer)
+    c = found.corners_lidar
+    assert np.cross(c[1] - c[0], c[2] - c[1]) @ found.normal_lidar > 0
+    assert np.abs((c - found.center_lidar) @ found.normal_lidar).max() < 1e-9
+    assert len(found.edge_points) == 2 * found.n_rings
+
+
+def test_upright_board_size_and_edges_are_measured():
+    rng = np.random.default_rng(3)
+    true = board_rect((2.0, 0.0, 0.0))
+    cloud, _ = sweep([true, *room()], rng, noise_m=0.005)
+    found = detect_lidar_board(cloud, BOARD)
+    w, h = found.size_m
+    assert w == pytest.approx(0.61, abs=0.015)  # along the rings: end points, compensated
+    assert 0.85 - 2 * 0.07 <= h <= 0.85  # across the rings: the outermost rings' distance
+    # edge points lie on the left/right edges (|u| = w/2) within a azimuth step
+    u = (found.edge_points - true.centre) @ true.u
+    assert np.abs(np.abs(u) - 0.305).max() < 0.01
+
+
+def test_works_without_a_ring_field():
+    rng = np.random.default_rng(11)
+    true = board_rect((3.0, 1.0, 0.0), 15.0, 45.0)
+    cloud, _ = sweep([true, *room()], rng, with_ring=False)
+    assert "ring" not in cloud.fields
+    found = detect_lidar_board(cloud, BOARD)
+    assert np.linalg.norm(found.center_lidar - true.centre) <= 0.02
+    assert found.n_rings >= 8
+
+
+def test_edge_compensation_moves_end_points_outward():
+    rng = np.random.default_rng(5)
+    true = board_rect((2.5, 0.0, 0.0))
+    cloud, _ = sweep([true, *room()], rng, noise_m=0.0, azimuth_step_deg=0.8)
+    step = 2.5 * np.radians(0.8)  # 3.5 cm between samples along a ring
+
+    def width_along_true_axis(compensation: float) -> float:
+        found = detect_lidar_board(cloud, BOARD, LidarBoardSettings(edge_compensation=compensation))
+        u = (found.edge_points - true.centre) @ true.u
+        return float(u.max() - u.min())
+
+    raw, half = width_along_true_axis(0.0), width_along_true_axis(0.5)
+    # raw end points lie inside the true edges; half a step outward per end restores the width
+    assert 0.61 - 2 * step < raw < 0.61 - 0.5 * step
+    assert half == pytest.approx(raw + step, abs=0.01 * step)
+    assert abs(half - 0.61) < abs(raw - 0.61)
+
+
+# ---------------------------------------------------------------- rejections
+
+
+def test_rejects_a_scene_without_a_board():
+    cloud, _ = sweep(room(), np.random.default_rng(1))
+    with pytest.raises(CaptureRejected, match="no plane of the board's size") as info:
+        detect_lidar_board(cloud, BOARD)
+    assert info.value.reason.startswith("no plane of the board's size")
+
+
+def test_rejects_a_panel_of_the_wrong_size():
+    panel = board_rect((2.5, 0.5, 0.0), size=(1.2, 1.0))
+    cloud, _ = sweep([panel, *room()], np.random.default_rng(2))
+    with pytest.raises(CaptureRejected, match="no plane of the board's size"):
+        detect_lidar_board(cloud, BOARD)
+
+
+def test_rejects_a_board_crossed_by_too_few_rings():
+    # 10 m away, upright, between the +1 and +3 deg rings only: 2 rings cross it
+    true = board_rect((10.0, 0.0, 0.35))
+    cloud, hit = sweep([true, *room(ahead_m=14.0)], np.random.default_rng(3), noise_m=0.005)
+    assert len(np.unique(cloud.fields["ring"][hit == 0])) == 2
+    with pytest.raises(CaptureRejected, match=r"too few rings on the board \(2 < 3\)"):
+        detect_lidar_board(cloud, BOARD, LidarBoardSettings(max_range_m=20.0))
+
+
+def test_rejects_a_board_with_too_few_points():
+    true = board_rect((3.0, 0.0, 0.0), 0.0, 45.0)
+    cloud, hit = sweep([true, *room()], np.random.default_rng(4))
+    n_board = int((hit == 0).sum())
+    with pytest.raises(CaptureRejected, match="too few points on the board"):
+        detect_lidar_board(cloud, BOARD, LidarBoardSettings(min_points=n_board + 100))
+
+
+# ---------------------------------------------------------------- hints and region
+
+
+def two_boards_cloud():
+    left, right = board_rect((2.0, 2.5, 0.0), 0, 45), board_rect((2.0, -2.5, 0.0), 0, 30)
+    cloud, _ = sweep([left, right, *room()], np.random.default_rng(9))
+    return cloud, left, right
+
+
+def test_board_hint_picks_the_nearest_candidate():
+    cloud, left, right = two_boards_cloud()
+    for target in (left, right):
+        found = detect_lidar_board(cloud, BOARD, board_hint_lidar=target.centre + 0.2)
+        assert np.linalg.norm(found.center_lidar - target.centre) < 0.02
+    found = detect_lidar_board(cloud, BOARD, board_hint_lidar=[right.centre, -right.normal])
+    assert np.linalg.norm(found.center_lidar - right.centre) < 0.02
+
+
+def test_extrinsic_hint_keeps_boards_in_front_of_the_camera():
+    cloud, left, right = two_boards_cloud()
+    z_cam = right.centre / np.linalg.norm(right.centre)  # optical axis towards `right`
+    y_cam = np.array([0.0, 0.0, -1.0])
+    x_cam = np.cross(y_cam, z_cam)
+    T_lidar_cam = np.eye(4)
+    T_lidar_cam[:3, :3] = np.stack([x_cam, y_cam, z_cam], axis=1)
+    T_lidar_cam[:3, 3] = [0.1, 0.0, -0.1]
+    found = detect_lidar_board(cloud, BOARD, T_lidar_cam_hint=T_lidar_cam)
+    assert np.linalg.norm(found.center_lidar - right.centre) < 0.02
+
+
+def test_region_box_limits_the_search():
+    cloud, left, right = two_boards_cloud()
+    box = (tuple(left.centre - 0.8), tuple(left.centre + 0.8))
+    found = detect_lidar_board(cloud, BOARD, LidarBoardSettings(region_lidar=box))
+    assert np.linalg.norm(found.center_lidar - left.centre) < 0.02
+    empty = ((-1.0, -1.0, -1.0), (-0.5, -0.5, -0.5))
+    with pytest.raises(CaptureRejected, match="no plane of the board's size"):
+        detect_lidar_board(cloud, BOARD, LidarBoardSettings(region_lidar=empty))
+
+
+# ---------------------------------------------------------------- validation
+
+
+def test_invalid_inputs_raise():
+    good = board_rect((2.5, 0.0, 0.0))
+    cloud, _ = sweep([good], np.random.default_rng(0))
+    with pytest.raises(DataError, match=r"expected an \(N, 3\) array"):
+        detect_lidar_board(PointCloud(np.zeros((10, 2))), BOARD)
+    nan = cloud.xyz.copy()
+    nan[0] = np.nan
+    with pytest.raises(DataError, match="NaN"):
+        detect_lidar_board(PointCloud(nan), BOARD)
+    bad_ring = PointCloud(cloud.xyz, {"ring": np.zeros(3)})
+    with pytest.raises(DataError, match="ring field has shape"):
+        detect_lidar_board(bad_ring, BOARD)
+    with pytest.raises(DataError, match="board_hint_lidar"):
+        detect_lidar_board(cloud, BOARD, board_hint_lidar=np.zeros(4))
+    with pytest.raises(DataError, match="T_lidar_cam_hint"):
+        detect_lidar_board(cloud, BOARD, T_lidar_cam_hint=np.zeros((4, 4)))
+
+
+def test_settings_validation():
+    with pytest.raises(ConfigError, match="min_range_m < max_range_m"):
+        LidarBoardSettings(min_range_m=5.0, max_range_m=1.0)
+    with pytest.raises(ConfigError, match="region_lidar"):
+        LidarBoardSettings(region_lidar=((0, 0, 0), (-1, 1, 1)))
+    with pytest.raises(ConfigError, match="plane_threshold_m must be > 0"):
+        LidarBoardSettings(plane_threshold_m=0.0)
+    with pytest.raises(ConfigError, match="min_rings must be >= 1"):
+        LidarBoardSettings(min_rings=0)
+    with pytest.raises(ConfigError, match="edge_compensation"):
+        LidarBoardSettings(edge_compensation=2.0)
+    with pytest.raises(ConfigError, match="unknown settings"):
+        LidarBoardSettings.from_dict({"cluster_tolerance": 0.1})
+    s = LidarBoardSettings.from_dict({"region_lidar": [[0, 0, 0], [1, 1, 1]], "min_rings": 4})
+    assert s.region_lidar == ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)) and s.min_rings == 4
+    assert LidarBoardSettings.from_dict(s.to_dict()) == s
+
+
+# ---------------------------------------------------------------- helpers
+
+
+def test_rectangle_sdf_signs():
+    q = np.array([[0.0, 0.0], [0.5, 0.0], [0.3, 0.0], [0.4, 0.5]])
+    sd = rectangle_sdf(q, np.zeros(2), 0.0, np.array([0.3, 0.4]))
+    np.testing.assert_allclose(sd, [-0.3, 0.2, 0.0, np.hypot(0.1, 0.1)], atol=1e-12)
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 30.0, 45.0, 100.0])
+def test_fit_rectangle_recovers_pose_from_scan_line_ends(theta_deg):
+    rng = np.random.default_rng(int(theta_deg))
+    half = np.array([0.305, 0.425])
+    theta = np.radians(theta_deg)
+    centre = np.array([0.05, -0.03])
+    rot = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+    edges, points = [], []
+    for y in np.arange(-0.5, 0.5, 0.07):  # horizontal scan lines
+        xs = np.linspace(-1, 1, 2001)
+        q = np.stack([xs, np.full_like(xs, y)], axis=1) + centre
+        local = (q - centre) @ rot
+        inside = np.all(np.abs(local) <= half, axis=1)
+        if inside.sum() >= 2:
+            run = q[inside]
+            points.append(run)
+            edges += [run[0], run[-1]]
+    edges = np.array(edges) + rng.normal(0, 0.003, (len(edges), 2))
+    fit = fit_rectangle_2d(edges, np.vstack(points), (0.61, 0.85))
+    err = fit.centre - centre
+    if theta_deg == 0.0:  # upright: between the outermost lines, +/- half a line spacing
+        assert abs(err[0]) < 0.005 and abs(err[1]) <= 0.035
+    else:
+        assert np.linalg.norm(err) < 0.01
+    d_theta = (fit.theta_rad - theta + np.pi / 2) % np.pi - np.pi / 2
+    assert abs(np.degrees(d_theta)) < 1.5
+    assert fit.edge_rms_m < 0.01
+
+
+def test_ring_edge_points_compensate_half_a_step():
+    xs = np.arange(0.005, 0.6, 0.01)  # true edges at 0 and 0.6, samples 1 cm apart
+    q = np.concatenate(
+        [np.stack([xs, np.zeros_like(xs)], 1), np.stack([xs, np.full_like(xs, 0.1)], 1)]
+    )
+    rings = np.repeat([0, 1], len(xs))
+    azimuth = -q[:, 0]  # any monotonic order along the ring
+    edges, index, spacing = ring_edge_points(q, azimuth, rings, compensation=0.5)
+    assert edges.shape == (4, 2) and len(index) == 4
+    np.testing.assert_allclose(np.sort(edges[:, 0]), [0.0, 0.0, 0.6, 0.6], atol=1e-9)
+    assert spacing == pytest.approx(0.1)
+
+
+def test_rings_from_elevation_and_scan_clusters():
+    rng = np.random.default_rng(0)
+    el = np.radians(np.repeat(VLP16_ELEVATIONS_DEG, 50) + rng.normal(0, 0.02, 800))
+    az = np.tile(np.radians(np.arange(50) * 0.2), 16)
+    r = 3.0
+    pts = np.stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)], 1)
+    labels = rings_from_elevation(pts, gap_deg=0.3)
+    np.testing.assert_array_equal(labels, np.repeat(np.arange(16), 50))
+    far = pts * 2.0  # same directions, 3 m further: a separate cluster
+    lab, n = scan_clusters(np.vstack([pts, far]), np.radians(1), np.radians(2.5), 0.15)
+    assert n == 2 and len(np.unique(lab[:800])) == 1 and lab[0] != lab[-1]
+
+
+def test_ransac_finds_the_dominant_plane():
+    rng = np.random.default_rng(1)
+    plane = np.c_[rng.uniform(-1, 1, (300, 2)), rng.normal(0, 0.005, 300)]
+    clutter = rng.uniform(-1, 1, (100, 3))
+    normal, d, inliers = fit_plane_ransac(np.vstack([plane, clutter]), 0.02, rng)
+    assert abs(abs(normal[2]) - 1) < 1e-3 and abs(d) < 0.01
+    assert inliers[:300].mean() > 0.98 and inliers[300:].mean() < 0.1
+
+
+# ---------------------------------------------------------------- simulator and real data
+
+
+def test_simulated_vlp16_captures():
+    from lidarcam.datasets.simulator import SimSettings, Simulation
+
+    sim = Simulation.prepare(SimSettings(lidar="vlp16", n_poses=4, seed=3, render_images=False))
+    for i in range(4):
+        cap = sim.capture(i)
+        found = detect_lidar_board(cap.cloud, sim.board)
+        R, t = cap.T_lidar_board[:3, :3], cap.T_lidar_board[:3, 3]
+        centre = R @ sim.board.board_center + t
+        assert np.linalg.norm(found.center_lidar - centre) <= 0.03, cap.name
+        assert normal_error_deg(found.normal_lidar, -R[:, 2]) <= 1.5, cap.name
+        assert np.isin(found.indices, cap.board_indices).mean() > 0.98
+
+
+def test_real_vlp16_sweep_matches_the_original_tool():
+    from lidarcam.clouds import read_cloud
+
+    data = shared_path("data", "acfr_vlp16_checkerboard")
+    poses = np.loadtxt(data / "poses.csv", delimiter=",").reshape(-1, 19, 3)
+    for n in (20, 40):
+        cloud = read_cloud(data / "pcd" / f"pose{n}_full.pcd")
+        target = read_cloud(data / "pcd" / f"pose{n}_target.pcd").xyz
+        found = detect_lidar_board(cloud, BOARD, source=f"pose{n}")
+        centre_ref, normal_ref = poses[n - 1, 6] / 1000.0, poses[n - 1, 7]
+        assert np.linalg.norm(found.center_lidar - centre_ref) < 0.02
+        assert normal_error_deg(found.normal_lidar, normal_ref) < 3.0
+        ours = {tuple(p) for p in np.round(found.points, 4)}
+        theirs = {tuple(p) for p in np.round(target, 4)}
+        assert len(ours & theirs) / len(theirs) > 0.95
+        assert len(ours & theirs) / len(ours) > 0.95

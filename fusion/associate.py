@@ -28,8 +28,8 @@ from lidarcam.fusion.clusters import range_adaptive_clusters
 from lidarcam.fusion.ground import GroundSettings, fit_ground_plane, ground_mask
 from lidarcam.fusion.priors import class_prior
 from lidarcam.fusion.shape import ground_basis, object_box
-from lidarcam.geometry import as_points, transform_points
-from lidarcam.projection import Projection, project_points
+from lidarcam.geometry import as_points, check_transform, transform_points
+from lidarcam.projection import Projection, _project_valid
 
 
 @dataclass(frozen=True)
@@ -149,7 +149,8 @@ def fuse_boxes(
     if settings.method not in ("cluster", "shrink"):
         raise DataError(f"fusion method must be 'cluster' or 'shrink', got {settings.method!r}")
     T_ref_lidar = T_cam_lidar if T_ref_lidar is None else T_ref_lidar
-    proj = project_points(pts, T_cam_lidar, camera)
+    T_cam_lidar = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
+    proj = _project_valid(pts, T_cam_lidar, camera, 0.1)
     fov_lidar = pts[proj.index]
     plane = fit_ground_plane(fov_lidar, settings.ground) if settings.remove_ground else None
     ground = ground_mask(fov_lidar, plane, settings.ground.clearance_m)
@@ -205,7 +206,7 @@ def fuse_boxes(
     if settings.method == "shrink":
         for box, _, _ in parsed:
             idx = candidates(box, 0.0)
-            selections.append((idx[inside(idx, box, settings.shrink)], 1.0, 0.0))
+            selections.append((idx[inside(idx, box, settings.shrink)], 1.0, 0.0, 0.0))
     else:
         cand = [candidates(b, settings.margin) for b, _, _ in parsed]
         # One clustering of the points in any box's frustum, with a range-adaptive voxel.
@@ -234,7 +235,7 @@ def fuse_boxes(
         zip(parsed, selections, strict=True)
     ):
         n = int(sel.size)
-        reasons = [selections[k][3]] if len(selections[k]) > 3 else []
+        reasons = [selections[k][4]] if len(selections[k]) > 4 else []
         distance = center = None
         if n:
             pts_obj = P[sel]
@@ -311,7 +312,7 @@ def _assign(frusta, parsed, fy, settings, n_points):
     box cannot take the points of the object that occludes it).
     """
     owned = np.zeros(n_points, dtype=bool)
-    empty = (np.zeros(0, np.int64), 1.0, 0.0)
+    empty = (np.zeros(0, np.int64), 1.0, 0.0, 0.0)
     proposals = [
         _choose(fr, b, lab, fy, settings, owned)
         for fr, (b, lab, _) in zip(frusta, parsed, strict=True)
@@ -336,25 +337,21 @@ def _assign(frusta, parsed, fy, settings, n_points):
     for k, (box, label, _) in enumerate(parsed):
         if frusta[k] is None:
             continue
-        strict_now = _strict_depth_weight(result[k], box, label, fy, settings, frusta[k])
+        strict_now = _strict_depth_weight(result[k], settings)
         if strict_now >= 0.8:
             continue
         shared = _choose(frusta[k], box, label, fy, settings, np.zeros(n_points, dtype=bool))
-        strict_shared = _strict_depth_weight(shared, box, label, fy, settings, frusta[k])
+        strict_shared = _strict_depth_weight(shared, settings)
         if strict_shared > 1.3 * strict_now and strict_shared >= 0.5:
-            result[k] = (*shared[:2], shared[2], "shares points with an overlapping box")
+            result[k] = (*shared, "shares points with an overlapping box")
     return result
 
 
-def _strict_depth_weight(selection, box, label, fy, settings, frustum) -> float:
+def _strict_depth_weight(selection, settings) -> float:
     """How well a selection's depth fits the box height for the class (both directions)."""
-    sel = selection[0]
-    if sel.size == 0:
+    if selection[0].size == 0:
         return 0.0
-    idx, _, pts, *_ = frustum
-    z = np.median(pts[np.isin(idx, sel), 2])
-    z_expected = fy * class_prior(label).height_m / max(box[3] - box[1], 1.0)
-    return float(np.exp(-0.5 * (np.log(z / z_expected) / settings.depth_sigma) ** 2))
+    return float(np.exp(-0.5 * (selection[3] / settings.depth_sigma) ** 2))
 
 
 def _range_split(ranges: np.ndarray, gap_m: float) -> np.ndarray:
@@ -368,61 +365,93 @@ def _range_split(ranges: np.ndarray, gap_m: float) -> np.ndarray:
 
 
 def _choose(frustum, box, label, fy, settings, owned):
-    """The points of the object in one box: (indices into P, depth-cue weight, score)."""
+    """The points of the object in one box.
+
+    Returns:
+        (indices into P, depth-cue weight, score, log of depth / expected depth).
+    """
+    empty = (np.zeros(0, np.int64), 1.0, 0.0, 0.0)
     if frustum is None:
-        return np.zeros(0, np.int64), 1.0, 0.0
+        return empty
     idx, in_box, pts, ranges, labels, uv_box = frustum
     free = ~owned[idx]
     inside = np.flatnonzero(in_box & free)  # positions in the frustum
     if inside.size == 0:
-        return np.zeros(0, np.int64), 1.0, 0.0
+        return empty
     n_all = np.bincount(labels[free])
-    # Group the in-box points by cluster (one sort instead of a mask per cluster).
+    # Group the in-box points by cluster: one sort, then per-cluster statistics by reduceat.
     lab_in = labels[inside]
     order = np.argsort(lab_in, kind="stable")
+    members_all = inside[order]
     sorted_lab = lab_in[order]
     starts = np.flatnonzero(np.r_[True, sorted_lab[1:] != sorted_lab[:-1]])
     counts = np.diff(np.r_[starts, sorted_lab.size])
+    top = np.argsort(-counts, kind="stable")[:6]
+    g = pts[members_all]
+    guv = uv_box[members_all]
+    stats = np.stack([g[:, 0], g[:, 2], guv[:, 0], guv[:, 1]], axis=1)
+    lo = np.minimum.reduceat(stats, starts, axis=0)[top]
+    hi = np.maximum.reduceat(stats, starts, axis=0)[top]
+    z_mean = (np.add.reduceat(g[:, 2], starts) / counts)[top]
+    extent = (hi[:, 0] - lo[:, 0]) + (hi[:, 1] - lo[:, 1])
     prior = class_prior(label)
     box_w, box_h = box[2] - box[0], box[3] - box[1]
     z_expected = fy * prior.height_m / max(box_h, 1.0)
     max_extent = 1.5 * float(np.hypot(prior.length_m, prior.width_m)) + 0.5
-    candidates = []
-    for t in np.argsort(-counts, kind="stable")[:6]:
-        members = inside[order[starts[t] : starts[t] + counts[t]]]
-        candidates.append((members, int(n_all[sorted_lab[starts[t]]])))
-        if members.size > 1 and _extent(pts[members]) > max_extent:
-            # Too large for the class: several objects joined; split along the range.
-            sub = _range_split(ranges[members], 0.5)
-            for s_label in range(int(sub.max()) + 1):
-                part = members[sub == s_label]
-                if part.size >= 3:
-                    candidates.append((part, part.size))
-    best, best_score, best_w = None, -1.0, 1.0
-    for members, total in candidates:
-        spread = pts[members]
-        n_c = members.size
+    n_c = counts[top].astype(np.float64)
+    total = n_all[sorted_lab[starts[top]]].astype(np.float64)
+    fill = np.clip((hi[:, 2] - lo[:, 2]) / box_w, 0.05, 1.0) * np.clip(
+        (hi[:, 3] - lo[:, 3]) / box_h, 0.05, 1.0
+    )
+    candidates = [
+        (
+            members_all[starts[t] : starts[t] + counts[t]],
+            n_c[i],
+            total[i],
+            z_mean[i],
+            extent[i],
+            fill[i],
+        )
+        for i, t in enumerate(top)
+    ]
+    for i in np.flatnonzero((extent > max_extent) & (n_c > 1)):
+        # Too large for the class: several objects joined; split along the range.
+        members = candidates[i][0]
+        sub = _range_split(ranges[members], 0.5)
+        for s_label in range(int(sub.max()) + 1):
+            part = members[sub == s_label]
+            if part.size >= 3:
+                pp, pu = pts[part], uv_box[part]
+                f = min(max(np.ptp(pu[:, 0]) / box_w, 0.05), 1.0) * min(
+                    max(np.ptp(pu[:, 1]) / box_h, 0.05), 1.0
+                )
+                candidates.append(
+                    (
+                        part,
+                        float(part.size),
+                        float(part.size),
+                        float(pp[:, 2].mean()),
+                        _extent(pp),
+                        f,
+                    )
+                )
+    best, best_score, best_w, best_log = None, -1.0, 1.0, 0.0
+    for members, n, tot, z_c, ext, f in candidates:
         # Box height underestimates the object when it is truncated/occluded: only penalise
         # depths nearer than expected (ratio < 1) and far beyond it, with a soft log-normal.
-        log_ratio = float(np.log(np.median(spread[:, 2]) / z_expected))
+        log_ratio = float(np.log(z_c / z_expected))
         w_depth = float(np.exp(-0.5 * (log_ratio / settings.depth_sigma) ** 2))
         if log_ratio > 0.0:
             w_depth = max(w_depth, float(np.exp(-0.5 * log_ratio**2)))
-        w_size = 1.0 if n_c < 2 or _extent(spread) <= max_extent else 0.3
+        w_size = 1.0 if n < 2 or ext <= max_extent else 0.3
         # The object fills its box; a pole or a sign in front of it does not.
-        fill = 0.0025
-        if n_c > 1:
-            uvm = uv_box[members]
-            u_span = float(uvm[:, 0].max() - uvm[:, 0].min())
-            v_span = float(uvm[:, 1].max() - uvm[:, 1].min())
-            fill = min(max(u_span / box_w, 0.05), 1.0) * min(max(v_span / box_h, 0.05), 1.0)
-        score = n_c * (n_c / total) * w_depth * w_size * fill**0.5
+        score = n * (n / tot) * w_depth * w_size * (f if n > 1 else 0.0025) ** 0.5
         if score > best_score:
-            best, best_score, best_w = members, score, w_depth
+            best, best_score, best_w, best_log = members, score, w_depth, log_ratio
     r = ranges[best]
     k = int(settings.near_quantile * (r.size - 1))
     gate = float(np.partition(r, k)[k]) + max_extent
-    return idx[best[r <= gate]], best_w, float(best_score)
+    return idx[best[r <= gate]], best_w, float(best_score), best_log
 
 
 def _extent(points: np.ndarray) -> float:

@@ -24,8 +24,8 @@ class GroundSettings:
     max_tilt_deg: float = 15.0
     inlier_m: float = 0.08
     clearance_m: float = 0.2
-    iterations: int = 60
-    sample: int = 4000
+    iterations: int = 40
+    sample: int = 2500
 
 
 def fit_ground_plane(

@@ -26,6 +26,7 @@ SUBCOMMANDS = [
     ("", "lidarcam.datasets.cli", "add_simulate"),
     ("", "lidarcam.fusion.cli", "add_fuse"),
     ("", "lidarcam.fusion.cli", "add_project"),
+    ("", "lidarcam.detectors.cli", "add_detect"),
     ("bench", "lidarcam.fusion.cli", "add_bench_kitti"),
     ("bench", "lidarcam.fusion.cone_cli", "add_bench_cones"),
 ]

@@ -17,7 +17,8 @@ def as_points(points: np.ndarray, name: str = "points", min_cols: int = 3) -> np
     arr = np.asarray(points, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] < min_cols:
         raise DataError(f"{name}: expected an (N, {min_cols}) array, got shape {arr.shape}")
-    if not np.isfinite(arr[:, :3]).all():
+    # Whole contiguous array first (fast); only when that fails look at x, y, z alone.
+    if not np.isfinite(arr).all() and not np.isfinite(arr[:, :3]).all():
         raise DataError(
             f"{name}: {int((~np.isfinite(arr[:, :3])).any(axis=1).sum())} points "
             "have NaN/inf coordinates"

@@ -54,6 +54,11 @@ def project_points(
     """
     pts = as_points(points_lidar, "points_lidar")
     T_cam_lidar = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
+    return _project_valid(pts, T_cam_lidar, camera, min_depth_m)
+
+
+def _project_valid(pts, T_cam_lidar, camera, min_depth_m) -> Projection:
+    """:func:`project_points` on validated input."""
     # Columns as contiguous arrays: elementwise work on them is several times faster than on
     # the strided columns of an (N, 3) array (this is the hot path of fusion).
     x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))

@@ -10,6 +10,7 @@ one box, nearest point) for the ratio.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from pathlib import Path
@@ -52,42 +53,73 @@ def udacity_baseline(points_velo, boxes, P2, R0_rect, T_cam0_velo, shrink=0.1):
 
 
 def timed(fn, runs):
-    fn()  # warm-up
-    samples = []
+    """(median wall ms, median CPU ms) over ``runs`` calls after one warm-up."""
+    fn()
+    wall, cpu = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        samples.append(time.perf_counter() - t0)
-    return statistics.median(samples) * 1000
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall) * 1000, statistics.median(cpu) * 1000
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--kitti", type=Path, default=REPO.parent / "shared/data/kitti_object")
-    parser.add_argument("--frame", default="000001", help="a frame with a full sweep")
+    parser.add_argument(
+        "--frames",
+        nargs="+",
+        default=["000000", "000001", "000002", "000114"],
+        help="frames with full sweeps",
+    )
     parser.add_argument("--runs", type=int, default=50)
+    parser.add_argument(
+        "--model", default=None, help="also time detection + fusion with this detector ('default')"
+    )
     args = parser.parse_args()
     ds = KittiObject(args.kitti)
-    frame = args.frame
+    detector = None
+    if args.model:
+        from lidarcam.detectors import load_detector
 
-    def read():
-        return ds.velodyne(frame), ds.calib(frame), ds.labels(frame)
+        detector = load_detector(args.model)
+    print(
+        f"{args.runs} runs per number, median; wall ms (CPU ms); load average "
+        f"{os.getloadavg()[0]:.1f}"
+    )
+    print(
+        f"{'frame':7s} {'points':>7s} {'boxes':>5s} {'read':>15s} {'lidarcam':>15s} "
+        f"{'Udacity':>15s} {'ratio':>5s}" + (f" {'detect+fuse':>15s}" if detector else "")
+    )
+    for frame in args.frames:
+        print(bench_frame(ds, frame, args.runs, detector))
 
-    read_ms = timed(read, args.runs)
-    points, calib, labels = read()
+
+def bench_frame(ds, frame, runs, detector) -> str:
+    """One line of the table for one frame."""
+    read_t = timed(lambda: (ds.velodyne(frame), ds.calib(frame), ds.labels(frame)), runs)
+    points, calib, labels = ds.velodyne(frame), ds.calib(frame), ds.labels(frame)
     boxes = label_boxes(labels)
     camera, _ = calib.camera(2, 1242, 375)
     T_cam2, T_ref = calib.T_cam_velo(2), calib.T_cam0rect_velo
-    ours_ms = timed(lambda: fuse_boxes(points, boxes, camera, T_cam2, T_ref), args.runs)
-    base_ms = timed(
+    ours = timed(lambda: fuse_boxes(points, boxes, camera, T_cam2, T_ref), runs)
+    base = timed(
         lambda: udacity_baseline(points, boxes, calib.P[2], calib.R0_rect, calib.T_cam0_velo),
-        args.runs,
+        runs,
     )
-    print(f"frame {frame}: {len(points)} points, {len(boxes)} boxes, {args.runs} runs (median)")
-    print(f"  file reading (velodyne + calib + labels): {read_ms:7.2f} ms")
-    print(f"  lidarcam fusion (project + associate + distance): {ours_ms:7.2f} ms")
-    print(f"  Udacity baseline (shrunk boxes, per-box loop):   {base_ms:7.2f} ms")
-    print(f"  ratio lidarcam / baseline: {ours_ms / base_ms:.2f}")
+    line = (
+        f"{frame:7s} {len(points):7d} {len(boxes):5d} {read_t[0]:7.1f} ({read_t[1]:5.1f})"
+        f" {ours[0]:7.1f} ({ours[1]:5.1f}) {base[0]:7.1f} ({base[1]:5.1f})"
+        f" {ours[0] / base[0]:5.2f}"
+    )
+    if detector is not None:
+        image = ds.image(frame)
+        both = timed(
+            lambda: fuse_boxes(points, detector(image), camera, T_cam2, T_ref), max(10, runs // 3)
+        )
+        line += f" {both[0]:7.1f} ({both[1]:5.1f})"
+    return line
 
 
 if __name__ == "__main__":

@@ -164,10 +164,16 @@ def test_canonical_frame_resolves_180_degree_turn():
         assert R[:, 2] @ found.T_cam_board[:3, 3] > 0
 
 
-def test_canonical_pose_is_independent_of_corner_order(rng):
-    """Algebraic check: every symmetric re-ordering of exact corners maps to one pose."""
-    camera = pinhole_camera()
-    for _ in range(5):
+RATIONAL = CameraModel(
+    pinhole_camera().K, [-0.2, 0.08, 0.001, -0.001, 0.01, 0.05, 0.01, 0.002], "pinhole", 480, 360
+)
+
+
+@pytest.mark.parametrize("camera", [pinhole_camera(), RATIONAL, fisheye_camera()])
+def test_canonical_pose_is_independent_of_corner_order(camera, rng):
+    """Algebraic check, for plumb_bob, rational and fisheye models: exact corners in every
+    symmetric re-ordering give the true pose with zero residual."""
+    for _ in range(3):
         T_true = board_pose(rng.uniform(-35, 35, 3), (rng.uniform(-0.3, 0.3), 0.1, 2.5))
         uv, _ = camera.project(transform_points(T_true, ACFR_BOARD.inner_corner_points()))
         poses = []

@@ -546,7 +546,7 @@ def _evaluate(
     # ``spacing`` apart: cheap, and most pieces of the scene fail them.
     if diameter > np.hypot(w, h) + tol or width > min(w, h) + tol:
         cand.size_reason = f"too large (diameter {diameter:.2f} m, width {width:.2f} m)"
-        if trim and diameter <= settings.max_trim_diameter_m:
+        if trim and diameter <= settings.max_trim_diameter_m and width <= max(w, h) + tol:
             # A board on a stand, or held by a hand: keep the points of the densest w x h
             # window of the plane and evaluate those.
             keep = _densest_window(q, (w, h), settings.inside_margin_m)
@@ -580,23 +580,29 @@ def _evaluate(
 
 
 def _densest_window(
-    q: np.ndarray, size_wh_m: tuple[float, float], margin_m: float, bin_m: float = 0.025
+    q: np.ndarray,
+    size_wh_m: tuple[float, float],
+    margin_m: float,
+    bin_m: float = 0.025,
+    angle_step_deg: float = 10.0,
 ) -> np.ndarray:
-    """(N,) bool: the 2-D points inside the w x h window (any angle, 5 deg steps) that holds
+    """(N,) bool: the 2-D points inside the w x h window (any angle) that holds
     the most points, grown by ``margin_m``; among equally full placements, the middle one.
+    Angles in ``angle_step_deg`` steps (the margin absorbs the rest; the fit that follows
+    finds the exact angle).
 
     Counts come from a 2-D histogram and its summed-area table, per angle.
     """
     w, h = size_wh_m
     nw, nh = max(int(round(w / bin_m)), 1), max(int(round(h / bin_m)), 1)
     best = (-1, 0.0, np.zeros(2))
-    for theta in np.radians(np.arange(0.0, 180.0, 5.0)):
+    for theta in np.radians(np.arange(0.0, 180.0, angle_step_deg)):
         r = _rotate(q, theta)
         lo = r.min(axis=0) - bin_m
         ij = np.floor((r - lo) / bin_m).astype(np.int64)
         shape = (max(ij[:, 0].max() + 2, nw + 1), max(ij[:, 1].max() + 2, nh + 1))
-        hist = np.zeros(shape, np.int64)
-        np.add.at(hist, (ij[:, 0], ij[:, 1]), 1)
+        hist = np.bincount(ij[:, 0] * shape[1] + ij[:, 1], minlength=shape[0] * shape[1])
+        hist = hist.reshape(shape)
         sat = np.zeros((shape[0] + 1, shape[1] + 1), np.int64)
         sat[1:, 1:] = hist.cumsum(axis=0).cumsum(axis=1)
         counts = sat[nw:, nh:] - sat[:-nw, nh:] - sat[nw:, :-nh] + sat[:-nw, :-nh]
@@ -712,7 +718,8 @@ def _candidates(points, labels, n_clusters, ring_field, board, settings, up, rng
             if diag <= board_diag:  # board-sized already: no need to split it
                 pieces = [inliers]
             else:  # the plane may cut through several objects: split into connected pieces
-                piece_labels, n_pieces = scan_clusters(sub, tol_az, tol_el, tol_r)
+                ring_sub = None if ring_field is None else ring_field[members[inliers]]
+                piece_labels, n_pieces = scan_clusters(sub, tol_az, tol_el, tol_r, ring_sub)
                 sizes_p = np.bincount(piece_labels, minlength=n_pieces)
                 pieces = [
                     inliers[piece_labels == k]
@@ -845,6 +852,7 @@ def detect_lidar_board(
         np.radians(settings.cluster_azimuth_tolerance_deg),
         np.radians(settings.cluster_elevation_tolerance_deg),
         settings.cluster_range_tolerance_m,
+        ring_field,
     )
     cands = _candidates(points, labels, n_clusters, ring_field, board, settings, up, rng)
     if T_lidar_cam_hint is not None:

@@ -107,13 +107,7 @@ def euclidean_clusters(points: np.ndarray, tolerance: float) -> tuple[np.ndarray
     if n == 0:
         return np.zeros(0, np.int64), 0
     pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    n_clusters, labels = connected_components(graph, directed=False)
-    sizes = np.bincount(labels, minlength=n_clusters)
-    order = np.argsort(-sizes, kind="stable")
-    rank = np.empty(n_clusters, np.int64)
-    rank[order] = np.arange(n_clusters)
-    return rank[labels], int(n_clusters)
+    return _components(n, pairs[:, 0], pairs[:, 1])
 
 
 def scan_clusters(
@@ -121,6 +115,7 @@ def scan_clusters(
     azimuth_tolerance_rad: float,
     elevation_tolerance_rad: float,
     range_tolerance_m: float,
+    rings: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """Range-adaptive Euclidean clustering of a spinning-LiDAR sweep.
 
@@ -136,10 +131,19 @@ def scan_clusters(
         azimuth_tolerance_rad, elevation_tolerance_rad: angular link distances; the
             elevation one must exceed the ring spacing.
         range_tolerance_m: link distance in range (metres).
+        rings: optional (N,) ring labels. With them, the faster scan-line graph is used
+            instead: each point links to its azimuth neighbours on its own ring and to the
+            nearest-azimuth points of the next ring up (rings ordered by mean elevation),
+            when within the azimuth and range tolerances and the two rings' mean elevations
+            differ by at most ``elevation_tolerance_rad``.
 
     Returns:
         ``(labels (N,) int64, n_clusters)``, label 0 = largest cluster.
     """
+    if rings is not None and len(points):
+        return _ring_graph_clusters(
+            points, rings, azimuth_tolerance_rad, elevation_tolerance_rad, range_tolerance_m
+        )
     az = azimuth_rad(points)
     feats = np.stack(
         [
@@ -151,6 +155,56 @@ def scan_clusters(
         axis=1,
     )
     return euclidean_clusters(feats, 1.0)
+
+
+def _components(n: int, pairs_i: np.ndarray, pairs_j: np.ndarray) -> tuple[np.ndarray, int]:
+    """Connected components of an undirected graph, labels ordered by decreasing size."""
+    graph = coo_matrix((np.ones(len(pairs_i), np.int8), (pairs_i, pairs_j)), shape=(n, n))
+    n_clusters, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels, minlength=n_clusters)
+    order = np.argsort(-sizes, kind="stable")
+    rank = np.empty(n_clusters, np.int64)
+    rank[order] = np.arange(n_clusters)
+    return rank[labels], int(n_clusters)
+
+
+def _ring_graph_clusters(points, rings, tol_az, tol_el, tol_r) -> tuple[np.ndarray, int]:
+    """Scan-line graph clustering (see :func:`scan_clusters` with ``rings``)."""
+    n = len(points)
+    az = azimuth_rad(points)
+    rng_m = np.linalg.norm(points, axis=1)
+    el = elevation_rad(points)
+    ring_ids, ring_of = np.unique(np.asarray(rings), return_inverse=True)
+    ring_of = ring_of.ravel()
+    mean_el = np.bincount(ring_of, weights=el) / np.bincount(ring_of)
+    level = np.empty(len(ring_ids), np.int64)  # rank of each ring by elevation
+    level[np.argsort(mean_el, kind="stable")] = np.arange(len(ring_ids))
+    lev = level[ring_of]
+    order = np.lexsort((az, lev))
+    lev_s, az_s, r_s = lev[order], az[order], rng_m[order]
+    starts = np.searchsorted(lev_s, np.arange(len(ring_ids) + 1))
+    pi, pj = [], []
+
+    def link(i, j):  # i, j: positions in the sorted arrays
+        d_az = np.abs(np.angle(np.exp(1j * (az_s[i] - az_s[j]))))
+        ok = (d_az <= tol_az) & (np.abs(r_s[i] - r_s[j]) <= tol_r)
+        pi.append(order[i[ok]])
+        pj.append(order[j[ok]])
+
+    el_by_level = np.sort(mean_el)
+    for k in range(len(ring_ids)):
+        a0, a1 = starts[k], starts[k + 1]
+        if a1 - a0 >= 2:  # along the ring, including the seam at +/- pi
+            i = np.arange(a0, a1)
+            link(i, np.r_[i[1:], a0])
+        if k + 1 < len(ring_ids) and el_by_level[k + 1] - el_by_level[k] <= tol_el:
+            b0, b1 = starts[k + 1], starts[k + 2]
+            if b1 > b0 and a1 > a0:
+                i = np.arange(a0, a1)
+                pos = np.searchsorted(az_s[b0:b1], az_s[i])
+                for j in (pos - 1, pos):  # the two azimuth neighbours on the next ring
+                    link(i, b0 + np.mod(j, b1 - b0))
+    return _components(n, np.concatenate(pi), np.concatenate(pj))
 
 
 def elevation_rad(points: np.ndarray) -> np.ndarray:

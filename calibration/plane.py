@@ -132,8 +132,9 @@ def scan_clusters(
             elevation one must exceed the ring spacing.
         range_tolerance_m: link distance in range (metres).
         rings: optional (N,) ring labels. With them, the faster scan-line graph is used
-            instead: each point links to its azimuth neighbours on its own ring and to the
-            nearest-azimuth points of the next ring up (rings ordered by mean elevation),
+            instead: each point links to its two azimuth neighbours each way on its own ring
+            and to the four nearest-azimuth points of the next ring up (rings ordered by mean
+            elevation),
             when within the azimuth and range tolerances and the two rings' mean elevations
             differ by at most ``elevation_tolerance_rad``.
 
@@ -194,15 +195,18 @@ def _ring_graph_clusters(points, rings, tol_az, tol_el, tol_r) -> tuple[np.ndarr
     el_by_level = np.sort(mean_el)
     for k in range(len(ring_ids)):
         a0, a1 = starts[k], starts[k + 1]
-        if a1 - a0 >= 2:  # along the ring, including the seam at +/- pi
+        # Two neighbours each way along the ring (including the seam at +/- pi) and four on
+        # the next ring: a dual-return sensor puts two points at one azimuth.
+        if a1 - a0 >= 2:
             i = np.arange(a0, a1)
-            link(i, np.r_[i[1:], a0])
+            for step in (1, 2):
+                link(i, a0 + np.mod(i - a0 + step, a1 - a0))
         if k + 1 < len(ring_ids) and el_by_level[k + 1] - el_by_level[k] <= tol_el:
             b0, b1 = starts[k + 1], starts[k + 2]
             if b1 > b0 and a1 > a0:
                 i = np.arange(a0, a1)
                 pos = np.searchsorted(az_s[b0:b1], az_s[i])
-                for j in (pos - 1, pos):  # the two azimuth neighbours on the next ring
+                for j in (pos - 2, pos - 1, pos, pos + 1):
                     link(i, b0 + np.mod(j, b1 - b0))
     return _components(n, np.concatenate(pi), np.concatenate(pj))
 

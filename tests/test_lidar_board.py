@@ -211,6 +211,25 @@ def test_edge_compensation_moves_end_points_outward():
     assert abs(half - 0.61) < abs(raw - 0.61)
 
 
+def test_board_on_a_stand_and_a_board_sized_box_on_the_ground():
+    rng = np.random.default_rng(21)
+    true = board_rect((3.0, 0.5, -0.1), 10.0, 45.0)
+    behind = -true.normal if true.normal @ true.centre < 0 else true.normal
+    top = true.centre + 0.07 * behind
+    post_half = (top[2] - GROUND_Z) / 2
+    side = np.cross([0.0, 0.0, 1.0], behind)
+    post = Rect(np.r_[top[:2], GROUND_Z + post_half], side, np.array([0, 0, 1.0]), 0.025, post_half)
+    # a box face of the board's size (rotated a quarter turn), standing on the ground
+    box = Rect(
+        np.array([2.5, -2.0, GROUND_Z + 0.3]), np.array([0.6, 0.8, 0]), np.eye(3)[2], 0.42, 0.3
+    )
+    cloud, hit = sweep([true, post, box, *room()], rng)
+    assert (hit == 1).sum() > 5  # the post is seen below the board
+    found = detect_lidar_board(cloud, BOARD)
+    assert np.linalg.norm(found.center_lidar - true.centre) <= 0.02
+    assert np.isin(found.indices, np.flatnonzero(hit == 0)).mean() >= 0.98
+
+
 # ---------------------------------------------------------------- rejections
 
 
@@ -386,6 +405,9 @@ def test_rings_from_elevation_and_scan_clusters():
     far = pts * 2.0  # same directions, 3 m further: a separate cluster
     lab, n = scan_clusters(np.vstack([pts, far]), np.radians(1), np.radians(2.5), 0.15)
     assert n == 2 and len(np.unique(lab[:800])) == 1 and lab[0] != lab[-1]
+    rings = np.tile(np.repeat(np.arange(16), 50), 2)  # scan-line graph, two returns per ray
+    lab_r, n_r = scan_clusters(np.vstack([pts, far]), np.radians(1), np.radians(2.5), 0.15, rings)
+    assert n_r == 2 and np.array_equal(lab_r == lab_r[0], lab == lab[0])
 
 
 def test_ransac_finds_the_dominant_plane():

@@ -18,7 +18,8 @@ class ImageBoard:
     """The board as the camera sees it (camera frame, metres).
 
     Attributes:
-        corners_px: (nx*ny, 2) float64 sub-pixel inner corners (OpenCV order).
+        corners_px: (nx*ny, 2) float64 sub-pixel inner corners, in board order (``corners_px[k]``
+            is the image of ``Board.inner_corner_points()[k]`` in the canonical board frame).
         T_cam_board: (4, 4) board frame -> camera frame (from PnP).
         normal_cam: (3,) unit normal of the board plane, pointing towards the camera.
         center_cam: (3,) centre of the backing board.

@@ -39,6 +39,7 @@ import cv2
 import numpy as np
 
 from lidarcam.errors import ConfigError, DataError
+from lidarcam.fusion.priors import CLASS_PRIORS, ClassPrior, find_prior
 
 log = logging.getLogger(__name__)
 
@@ -55,44 +56,14 @@ SGBM_MODES = {
 # ---------------------------------------------------------------- class sizes
 
 
-@dataclass(frozen=True)
-class ClassSize:
-    """Typical size of an object class (metres): height, width, length and the spread
-    (standard deviation) of the height, which weights the ``height`` method."""
-
-    height_m: float
-    width_m: float
-    length_m: float
-    height_sd_m: float
-
-
-# KITTI training-set class means (height, width, length; the table Frustum PointNets and
-# most KITTI 3-D work use, rounded to cm), then COCO names without a KITTI twin.
-DEFAULT_CLASS_SIZES: tuple[tuple[str, ClassSize], ...] = (
-    ("car", ClassSize(1.53, 1.63, 3.88, 0.10)),
-    ("van", ClassSize(2.21, 1.90, 5.07, 0.20)),
-    ("truck", ClassSize(3.25, 2.59, 10.14, 0.45)),
-    ("pedestrian", ClassSize(1.76, 0.66, 0.84, 0.10)),
-    ("person_sitting", ClassSize(1.27, 0.60, 0.80, 0.12)),
-    ("cyclist", ClassSize(1.74, 0.60, 1.76, 0.10)),
-    ("tram", ClassSize(3.53, 2.53, 16.17, 0.20)),
-    ("misc", ClassSize(1.92, 1.54, 3.64, 0.60)),
-    # COCO (guesses of typical sizes, not measured here)
-    ("person", ClassSize(1.76, 0.66, 0.84, 0.12)),
-    ("bicycle", ClassSize(1.10, 0.60, 1.76, 0.12)),  # the bicycle alone, no rider
-    ("motorcycle", ClassSize(1.25, 0.80, 2.10, 0.15)),
-    ("bus", ClassSize(3.20, 2.55, 12.00, 0.25)),
-)
-# COCO "truck" covers pickups and vans as well as lorries: it keeps the KITTI Truck size.
+# One class-size table for the LiDAR fusion and the camera (fusion/priors.py).
+ClassSize = ClassPrior
+DEFAULT_CLASS_SIZES: tuple[tuple[str, ClassSize], ...] = CLASS_PRIORS
 
 
 def class_size(label: str, table: tuple[tuple[str, ClassSize], ...]) -> ClassSize | None:
     """The size of a class name (case-insensitive, spaces = underscores), or None."""
-    key = str(label).strip().lower().replace(" ", "_")
-    for name, size in table:
-        if name == key:
-            return size
-    return None
+    return find_prior(label, table)
 
 
 # ---------------------------------------------------------------- settings and result

@@ -679,6 +679,15 @@ def _ground_mask(points: np.ndarray, settings: LidarBoardSettings, up: np.ndarra
     return points @ normal - d < settings.ground_threshold_m, (normal, float(d))
 
 
+def _planar_already(pts: np.ndarray, threshold_m: float):
+    """(normal, d, all-True inliers) when every point is within the threshold of the
+    least-squares plane (RANSAC would find the same plane), else None."""
+    normal, d = fit_plane_lsq(pts)
+    if np.abs(pts @ normal - d).max() < threshold_m:
+        return normal, d, np.ones(len(pts), bool)
+    return None
+
+
 def _candidates(points, labels, n_clusters, ring_field, board, settings, up, rng):
     """Evaluate every planar piece of every plausible cluster."""
     min_side = min(board.board_size_m)
@@ -704,9 +713,11 @@ def _candidates(points, labels, n_clusters, ring_field, board, settings, up, rng
         for _ in range(settings.max_planes_per_cluster):
             if len(remaining) < settings.min_cluster_points:
                 break
-            fit = fit_plane_ransac(
-                pts[remaining], settings.plane_threshold_m, rng, settings.ransac_iterations
-            )
+            fit = _planar_already(pts[remaining], settings.plane_threshold_m)
+            if fit is None:
+                fit = fit_plane_ransac(
+                    pts[remaining], settings.plane_threshold_m, rng, settings.ransac_iterations
+                )
             if fit is None or fit[2].sum() < settings.min_cluster_points:
                 break
             inliers = remaining[fit[2]]

@@ -185,30 +185,30 @@ def _ring_graph_clusters(points, rings, tol_az, tol_el, tol_r) -> tuple[np.ndarr
     lev_s, az_s, r_s = lev[order], az[order], rng_m[order]
     starts = np.searchsorted(lev_s, np.arange(len(ring_ids) + 1))
     pi, pj = [], []
-
-    def link(i, j):  # i, j: positions in the sorted arrays
-        d_az = np.abs(np.angle(np.exp(1j * (az_s[i] - az_s[j]))))
-        ok = (d_az <= tol_az) & (np.abs(r_s[i] - r_s[j]) <= tol_r)
-        pi.append(order[i[ok]])
-        pj.append(order[j[ok]])
-
     el_by_level = np.sort(mean_el)
     for k in range(len(ring_ids)):
         a0, a1 = starts[k], starts[k + 1]
+        if a1 == a0:
+            continue
+        i = np.arange(a0, a1)
         # Two neighbours each way along the ring (including the seam at +/- pi) and four on
         # the next ring: a dual-return sensor puts two points at one azimuth.
-        if a1 - a0 >= 2:
-            i = np.arange(a0, a1)
-            for step in (1, 2):
-                link(i, a0 + np.mod(i - a0 + step, a1 - a0))
+        for step in (1, 2) if a1 - a0 >= 2 else ():
+            pi.append(i)
+            pj.append(a0 + np.mod(i - a0 + step, a1 - a0))
         if k + 1 < len(ring_ids) and el_by_level[k + 1] - el_by_level[k] <= tol_el:
             b0, b1 = starts[k + 1], starts[k + 2]
-            if b1 > b0 and a1 > a0:
-                i = np.arange(a0, a1)
+            if b1 > b0:
                 pos = np.searchsorted(az_s[b0:b1], az_s[i])
-                for j in (pos - 2, pos - 1, pos, pos + 1):
-                    link(i, b0 + np.mod(j, b1 - b0))
-    return _components(n, np.concatenate(pi), np.concatenate(pj))
+                for off in (-2, -1, 0, 1):
+                    pi.append(i)
+                    pj.append(b0 + np.mod(pos + off, b1 - b0))
+    if not pi:
+        return _components(n, np.zeros(0, np.int64), np.zeros(0, np.int64))
+    i, j = np.concatenate(pi), np.concatenate(pj)
+    d_az = np.abs((az_s[i] - az_s[j] + np.pi) % (2 * np.pi) - np.pi)
+    ok = (d_az <= tol_az) & (np.abs(r_s[i] - r_s[j]) <= tol_r)
+    return _components(n, order[i[ok]], order[j[ok]])
 
 
 def elevation_rad(points: np.ndarray) -> np.ndarray:

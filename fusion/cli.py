@@ -9,6 +9,16 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 
+def _add_frame_source(p: argparse.ArgumentParser) -> None:
+    """A KITTI frame (--kitti, --frame) or one capture of any plate (--image, --cloud, ...)."""
+    p.add_argument("--kitti", type=Path, help="KITTI object folder (training/ or its parent)")
+    p.add_argument("--frame", nargs="+", help="KITTI frame id(s), e.g. 000134")
+    p.add_argument("--image", type=Path, help="an image (non-KITTI mode)")
+    p.add_argument("--cloud", type=Path, help="its LiDAR sweep (.pcd .ply .bin .npy)")
+    p.add_argument("--camera", type=Path, help="camera.yaml of the image")
+    p.add_argument("--extrinsics", type=Path, help="extrinsics.yaml with T_cam_lidar")
+
+
 def _add_box_source(p: argparse.ArgumentParser) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument(
@@ -80,12 +90,7 @@ def add_fuse(subparsers) -> None:
         "estimate its distance and 3-D position. KITTI mode: --kitti DIR --frame ID."
         " Any sensor plate: --image, --cloud, --camera, --extrinsics.",
     )
-    p.add_argument("--kitti", type=Path, help="KITTI object folder (training/ or its parent)")
-    p.add_argument("--frame", nargs="+", help="KITTI frame id(s), e.g. 000134")
-    p.add_argument("--image", type=Path, help="an image (non-KITTI mode)")
-    p.add_argument("--cloud", type=Path, help="its LiDAR sweep (.pcd .ply .bin .npy)")
-    p.add_argument("--camera", type=Path, help="camera.yaml of the image")
-    p.add_argument("--extrinsics", type=Path, help="extrinsics.yaml with T_cam_lidar")
+    _add_frame_source(p)
     _add_box_source(p)
     _add_fusion_options(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -113,8 +118,6 @@ def run_fuse(args) -> int:
             _print_objects(frame, fused.result.objects)
             print(f"wrote {json_path} and {png_path}")
         return 0
-    if args.image is None:
-        raise ConfigError("give --kitti DIR --frame ID, or --image/--cloud/--camera/--extrinsics")
     from lidarcam.fusion.plate import fuse_files
 
     result_json, png_path, json_path = fuse_files(
@@ -229,12 +232,7 @@ def add_project(subparsers) -> None:
         "KITTI mode: --kitti DIR --frame ID. Any plate: --image, --cloud, --camera, "
         "--extrinsics.",
     )
-    p.add_argument("--kitti", type=Path, help="KITTI object folder")
-    p.add_argument("--frame", nargs="+", help="KITTI frame id(s)")
-    p.add_argument("--image", type=Path)
-    p.add_argument("--cloud", type=Path)
-    p.add_argument("--camera", type=Path)
-    p.add_argument("--extrinsics", type=Path)
+    _add_frame_source(p)
     p.add_argument(
         "--max-depth",
         type=float,
@@ -263,19 +261,12 @@ def run_project(args) -> int:
             camera, _ = calib.camera(2, image.shape[1], image.shape[0])
             jobs.append((frame, image, ds.velodyne(frame), calib.T_cam_velo(2), camera))
     else:
-        from lidarcam.camera import CameraModel
-        from lidarcam.clouds import read_cloud
-        from lidarcam.io import read_extrinsics, read_image
+        from lidarcam.fusion.plate import load_plate_frame
 
-        if None in (args.image, args.cloud, args.camera, args.extrinsics):
-            raise ConfigError(
-                "give --kitti DIR --frame ID, or all of --image, --cloud, --camera, --extrinsics"
-            )
-        image = read_image(args.image)
-        camera = CameraModel.from_file(args.camera)
-        camera.check_image(image, str(args.image))
-        cloud = read_cloud(args.cloud, nonfinite="drop")
-        jobs.append((args.image.stem, image, cloud.xyz, read_extrinsics(args.extrinsics), camera))
+        image, cloud, camera, T_cam_lidar = load_plate_frame(
+            args.image, args.cloud, args.camera, args.extrinsics
+        )
+        jobs.append((args.image.stem, image, cloud.xyz, T_cam_lidar, camera))
     for frame, image, points, T_cam_lidar, camera in jobs:
         proj = project_points(points, T_cam_lidar, camera)
         out = draw_points(image, proj.uv, proj.depth, radius=2, max_depth_m=args.max_depth)

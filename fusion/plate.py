@@ -25,6 +25,27 @@ def read_box_file(path: str | os.PathLike):
     return boxes
 
 
+def load_plate_frame(image_path, cloud_path, camera_path, extrinsics_path):
+    """(image, cloud, camera, T_cam_lidar) of one capture of a sensor plate, checked: every
+    file given, the image size matching the intrinsics."""
+    for name, value in (
+        ("--image", image_path),
+        ("--cloud", cloud_path),
+        ("--camera", camera_path),
+        ("--extrinsics", extrinsics_path),
+    ):
+        if value is None:
+            raise ConfigError(
+                f"without --kitti, {name} is needed (with --image, --cloud, "
+                "--camera and --extrinsics)"
+            )
+    image = read_image(image_path)
+    camera = CameraModel.from_file(camera_path)
+    camera.check_image(image, str(image_path))
+    cloud = read_cloud(cloud_path, nonfinite="drop")
+    return image, cloud, camera, read_extrinsics(extrinsics_path)
+
+
 def fuse_files(
     image_path, cloud_path, camera_path, extrinsics_path, boxes, settings=None, out_dir=None
 ):
@@ -36,21 +57,12 @@ def fuse_files(
     from lidarcam.fusion.figures import fusion_overlay
     from lidarcam.io import write_image, write_json
 
-    for name, value in (
-        ("--cloud", cloud_path),
-        ("--camera", camera_path),
-        ("--extrinsics", extrinsics_path),
-    ):
-        if value is None:
-            raise ConfigError(f"fuse --image needs {name}")
     if boxes is None:
         raise ConfigError("fuse --image needs --model or --boxes FILE")
     settings = settings or FusionSettings()
-    image = read_image(image_path)
-    camera = CameraModel.from_file(camera_path)
-    camera.check_image(image, str(image_path))
-    cloud = read_cloud(cloud_path, nonfinite="drop")
-    T_cam_lidar = read_extrinsics(extrinsics_path)
+    image, cloud, camera, T_cam_lidar = load_plate_frame(
+        image_path, cloud_path, camera_path, extrinsics_path
+    )
     if callable(boxes):
         box_list = list(boxes(image))
     elif isinstance(boxes, str | os.PathLike):

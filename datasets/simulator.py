@@ -23,6 +23,12 @@ vertical window and ring test use the field of view shared by every model in
 :data:`LIDAR_MODELS` (-15..+2 deg) and the VLP-16's rings, so one seed gives the *same*
 board poses for every LiDAR model: use it to compare models.
 
+Common random numbers: every part draws from its own stream of ``seed`` (extrinsic, scene,
+poses, beams, and per capture index the sweep and the image), so runs that differ in one
+setting differ only there. In particular the first N poses of an M-pose run (N < M) are the
+N-pose run, capture for capture, and changing ``range_noise_m`` scales the same standard
+normal draws: a 40-pose folder also holds the 5-, 10- and 20-pose experiments.
+
 Board frame and corner order: the true ``T_cam_board`` is always the *canonical* board frame
 of :mod:`lidarcam.calibration.image_board` (board +z away from the camera, board x closest
 to the image's right, y closest to down), and ``ground_truth/poseN_corners_px.npy`` holds

@@ -137,6 +137,26 @@ def test_same_seed_same_captures_other_seed_other_captures():
     assert not np.allclose(c.captures[0].T_cam_board, a.captures[0].T_cam_board)
 
 
+def test_fewer_poses_are_a_prefix_and_noise_levels_share_their_draws():
+    five = simulate_scene(SimSettings(n_poses=5, seed=17, render_images=False))
+    two = simulate_scene(SimSettings(n_poses=2, seed=17, render_images=False))
+    for a, b in zip(two.captures, five.captures):
+        np.testing.assert_array_equal(a.cloud.xyz, b.cloud.xyz)
+    quiet, loud = (
+        simulate_scene(SimSettings(n_poses=1, seed=17, range_noise_m=s, render_images=False))
+        for s in (0.01, 0.02)
+    )
+    r_quiet = np.linalg.norm(quiet.captures[0].cloud.xyz, axis=1)
+    r_loud = np.linalg.norm(loud.captures[0].cloud.xyz, axis=1)
+    r_true = np.linalg.norm(
+        simulate_scene(SimSettings(n_poses=1, seed=17, range_noise_m=0.0, render_images=False))
+        .captures[0]
+        .cloud.xyz,
+        axis=1,
+    )
+    np.testing.assert_allclose(r_loud - r_true, 2 * (r_quiet - r_true), atol=1e-9)
+
+
 def test_board_indices_are_exactly_the_points_on_the_board():
     scene = simulate_scene(SimSettings(n_poses=3, seed=2, range_noise_m=0.0, render_images=False))
     board = scene.board

@@ -385,8 +385,8 @@ def _solve_once(captures, T0, camera, board, s, sigmas, max_nfev) -> np.ndarray:
         method="trf",
         x_scale=np.r_[0.01, 0.01, 0.01, 0.01, 0.01, 0.01],
         max_nfev=max_nfev,
-        xtol=1e-10,
-        ftol=1e-10,
+        xtol=1e-8,
+        ftol=1e-8,
     )
     R, t = _pose(res.x, T0)
     return make_transform(R, t)
@@ -637,8 +637,7 @@ def solve_extrinsic(
         log.info("rejecting capture %s: %s", captures[i].id, reason)
         rejected[i] = reason
         active.remove(i)
-        if len(active) >= 3:  # restart from a clean estimate of the remaining captures
-            T = initial_estimate([captures[j] for j in active])
+        # warm start from the current solution (the robust loss kept the outlier's pull small)
     all_errors = {i: capture_error(T, c.image, c.lidar, camera) for i, c in enumerate(captures)}
     warn = diversity_warning([captures[i] for i in active], s.diversity_min)
     if warn:

@@ -111,7 +111,9 @@ def _call(fn, *args, **hints):
     return fn(*args, **accepted)
 
 
-def _detect_lidar(cloud, board, image_board, settings, source, T_lidar_cam_guess):
+def _detect_lidar(
+    cloud, board, image_board, settings, source, T_lidar_cam_guess, fallback: bool = True
+):
     """LiDAR board detection; with a guess of the extrinsic, first inside a box around where
     the image says the board is (about 20x faster on a full sweep), then on the whole sweep
     when that fails."""
@@ -135,15 +137,22 @@ def _detect_lidar(cloud, board, image_board, settings, source, T_lidar_cam_guess
                 T_lidar_cam_hint=T_lidar_cam_guess,
             )
         except CaptureRejected as exc:
+            if not fallback:
+                raise CaptureRejected(
+                    f"no board where the image and the extrinsic put it ({exc.reason})"
+                ) from exc
             log.debug(
                 "%s: guided LiDAR detection failed (%s), trying the whole sweep", source, exc.reason
             )
     return _call(detect_lidar_board, cloud, board, base, source=source)
 
 
-def lidar_side(out: CaptureOutcome, board: Board, settings, T_lidar_cam_guess=None) -> None:
+def lidar_side(
+    out: CaptureOutcome, board: Board, settings, T_lidar_cam_guess=None, fallback: bool = True
+) -> None:
     """Detect the LiDAR board of a capture whose image side succeeded (sets features or
-    reason in place)."""
+    reason in place); ``fallback``: search the whole sweep when the guided search fails."""
+    out.features = None
     try:
         lidar_board = _detect_lidar(
             out.cloud,
@@ -152,6 +161,7 @@ def lidar_side(out: CaptureOutcome, board: Board, settings, T_lidar_cam_guess=No
             settings,
             str(out.cloud_path or out.id),
             T_lidar_cam_guess,
+            fallback,
         )
         out.features = CaptureFeatures(out.id, out.image_board, lidar_board)
         out.reason = None
@@ -280,28 +290,24 @@ def extract_all(captures, camera, board, settings) -> list[CaptureOutcome]:
 
 
 def second_pass(outcomes, T_cam_lidar, board, settings) -> int:
-    """Re-detect every capture's LiDAR board guided by ``T_cam_lidar`` (captures detected
-    before the first guess, or not at all, or on the wrong object, get the same guided
-    treatment as the rest). Returns how many boards changed."""
+    """Re-detect every capture's LiDAR board guided by ``T_cam_lidar`` (a solution from
+    many captures): captures detected before the first guess, or on the wrong object, get
+    the same guided treatment as the rest; a board not found where the image and the
+    solution put it is reported as such (no whole-sweep fallback). Returns how many
+    captures changed."""
     T_lidar_cam = invert_transform(T_cam_lidar)
     changed = 0
     for o in outcomes:
         if o.image_board is None or o.cloud is None:
             continue
         before = o.features
-        trial = CaptureOutcome(
-            o.id, o.image_path, o.cloud_path, cloud=o.cloud, image_board=o.image_board
-        )
-        lidar_side(trial, board, settings, T_lidar_cam)
-        if trial.features is None:
-            continue  # keep the first pass's result (or reason)
-        moved = (
-            before is None
-            or np.linalg.norm(trial.features.lidar.center_lidar - before.lidar.center_lidar) > 1e-3
-        )
-        if moved:
+        lidar_side(o, board, settings, T_lidar_cam, fallback=False)
+        after = o.features
+        if (before is None) != (after is None) or (
+            before is not None
+            and np.linalg.norm(after.lidar.center_lidar - before.lidar.center_lidar) > 1e-3
+        ):
             changed += 1
-            o.features, o.reason = trial.features, None
     return changed
 
 
@@ -338,7 +344,10 @@ def _failure_summary(outcomes) -> str:
     groups: dict[str, list[str]] = {}
     for o in outcomes:
         if o.reason:
-            groups.setdefault(o.reason, []).append(o.id)
+            key = o.reason
+            for path in (o.image_path, o.cloud_path):  # group "same reason, other file"
+                key = key.replace(f"{path}: ", "") if path else key
+            groups.setdefault(key, []).append(o.id)
     parts = []
     for reason, ids in sorted(groups.items(), key=lambda kv: -len(kv[1])):
         shown = ", ".join(ids[:6]) + (f" and {len(ids) - 6} more" if len(ids) > 6 else "")

@@ -1,0 +1,268 @@
+"""Capture pairing, ``lidarcam calibrate`` end to end on simulated captures (truth recovered),
+bad input (per-capture reasons, clear errors, report still written), real VLP-16 captures."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import shared_path
+
+from lidarcam.calibration.pipeline import CalibrationSettings, calibrate
+from lidarcam.cli import main
+from lidarcam.clouds import read_cloud, write_pcd
+from lidarcam.datasets.captures import file_number, find_capture_folder, pair_captures
+from lidarcam.errors import CalibrationError, ConfigError, DataError
+from lidarcam.geometry import transform_difference
+from lidarcam.io import read_yaml, write_yaml
+
+
+def touch(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"x")
+    return path
+
+
+# --------------------------------------------------------------------------- pairing
+def test_file_number_is_last_digit_run():
+    assert file_number("pose12_full.pcd") == 12
+    assert file_number("cam2_000034.png") == 34
+    assert file_number("pose01.png") == 1
+    assert file_number("board.png") is None
+
+
+def test_pairing_full_target_and_unpaired(tmp_path):
+    for n in (1, 2, 3, 10):
+        touch(tmp_path / "images" / f"pose{n}.png")
+    for n in (1, 2, 3, 4):
+        touch(tmp_path / "pcd" / f"pose{n}_full.pcd")
+        touch(tmp_path / "pcd" / f"pose{n}_target.pcd")
+    touch(tmp_path / "images" / "notes.txt")  # not an image: ignored
+    touch(tmp_path / "images" / "board.png")  # no number: unpaired with a reason
+    with pytest.raises(ConfigError, match=r"several families .*pose#_full.pcd: 4.*\*_full.pcd"):
+        pair_captures(tmp_path / "images", tmp_path / "pcd")
+    pairs = pair_captures(tmp_path / "images", str(tmp_path / "pcd" / "*_full.pcd"))
+    paired = [p for p in pairs if p.paired]
+    assert [(p.id, p.cloud_path.name) for p in paired] == [
+        ("pose1", "pose1_full.pcd"),
+        ("pose2", "pose2_full.pcd"),
+        ("pose3", "pose3_full.pcd"),
+    ]
+    reasons = {p.id: p.reason for p in pairs if not p.paired}
+    assert reasons["pose10"] == "no cloud with number 10 for image pose10.png"
+    assert reasons["pose4_full"] == "no image with number 4 for cloud pose4_full.pcd"
+    assert "no number in the image file name board.png" in reasons["board"]
+
+
+def test_pairing_errors(tmp_path):
+    with pytest.raises(DataError, match="image directory not found"):
+        pair_captures(tmp_path / "nope", tmp_path)
+    touch(tmp_path / "im" / "a1.png")
+    with pytest.raises(DataError, match="glob matches no file"):
+        pair_captures(tmp_path / "im", str(tmp_path / "pcd" / "*.pcd"))
+    touch(tmp_path / "im" / "a01.png")
+    touch(tmp_path / "pc" / "a1.pcd")
+    with pytest.raises(ConfigError, match="carry the same number 1"):
+        pair_captures(tmp_path / "im", tmp_path / "pc")
+
+
+def test_find_capture_folder(tmp_path):
+    touch(tmp_path / "images" / "pose1.png")
+    touch(tmp_path / "pcd" / "pose1.pcd")
+    touch(tmp_path / "camera_info.yaml")
+    folder = find_capture_folder(tmp_path)
+    assert folder.clouds.name == "pcd" and folder.camera.name == "camera_info.yaml"
+    assert folder.board is None
+    with pytest.raises(DataError, match="expected an images/ and a clouds/"):
+        find_capture_folder(tmp_path / "pcd")
+
+
+def test_cli_bad_paths_one_line_error(tmp_path, capsys):
+    rc = main(
+        [
+            "calibrate",
+            "--images",
+            str(tmp_path / "none"),
+            "--clouds",
+            str(tmp_path),
+            "--camera",
+            str(tmp_path / "c.yaml"),
+            "--board",
+            str(tmp_path / "b.yaml"),
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.count("\n") == 0 and "calibrate: error:" in err
+    rc = main(["calibrate", "--images", str(tmp_path), "--out", str(tmp_path / "out")])
+    assert rc == 2 and "missing --clouds, --camera, --board" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- simulated
+@pytest.fixture(scope="module")
+def sim_folder(tmp_path_factory) -> Path:
+    from lidarcam.datasets.simulator import SimSettings, simulate_captures
+
+    out = tmp_path_factory.mktemp("sim") / "captures"
+    settings = SimSettings(n_poses=8, seed=3, range_noise_m=0.01, distance_m=(1.5, 3.5))
+    simulate_captures(settings, out, progress=False)
+    return out
+
+
+def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
+    from lidarcam.datasets.simulator import read_ground_truth
+
+    out = tmp_path / "out"
+    rc = main(
+        ["calibrate", "--folder", str(sim_folder), "--out", str(out), "--export", "kitti,ros"]
+    )
+    assert rc == 0
+    assert "used 8 of 8 captures" in capsys.readouterr().out
+    truth = read_ground_truth(sim_folder)["T_cam_lidar"]
+    ext = read_yaml(out / "extrinsics.yaml")
+    dt, dr = transform_difference(np.array(ext["T_cam_lidar"]), truth)
+    # measured 0.14 cm / 0.06 deg; tolerance 1 cm / 0.3 deg
+    assert dt < 0.01 and dr < 0.3
+    assert np.array(ext["covariance"]).shape == (6, 6)
+    assert len(ext["xyz_m"]) == 3 and len(ext["quat_xyzw"]) == 4 and len(ext["rpy_rad"]) == 3
+    report = json.loads((out / "report.json").read_text())
+    assert [c["id"] for c in report["captures"]] == [f"pose{i}" for i in range(1, 9)]
+    for c in report["captures"]:
+        assert c["used"] and c["reason"] is None
+        assert c["reprojection_error_px"] < 5 and c["loo_reprojection_error_px"] < 6
+        assert c["translation_error_m"] < 0.03 and c["rotation_error_deg"] < 2
+    assert report["mean"]["reprojection_error_px"] < 3
+    assert np.array(report["covariance"]).shape == (6, 6)
+    for name in (
+        "errors.png",
+        "coverage.png",
+        "overlays/pose1.jpg",
+        "calib_velo_to_cam.txt",
+        "static_transform_publisher.txt",
+    ):
+        assert (out / name).stat().st_size > 100, name
+    kitti = (out / "calib_velo_to_cam.txt").read_text()
+    R = np.array(kitti.split("R:")[1].split("\n")[0].split(), float).reshape(3, 3)
+    assert np.allclose(R, np.array(ext["T_cam_lidar"])[:3, :3], atol=1e-6)
+
+
+def test_calibrate_bad_captures_reported_not_fatal(sim_folder, tmp_path):
+    from lidarcam.datasets.simulator import read_ground_truth
+
+    folder = tmp_path / "caps"
+    shutil.copytree(sim_folder, folder)
+    (folder / "images" / "pose2.png").write_bytes(b"not a png")  # unreadable image
+    (folder / "clouds" / "pose3.pcd").unlink()  # unpaired image
+    gt = read_ground_truth(folder)
+    cloud = read_cloud(folder / "clouds" / "pose4.pcd")  # board seen by the camera only
+    keep = np.setdiff1d(np.arange(len(cloud)), gt["poses"][3]["board_indices"])
+    write_pcd(folder / "clouds" / "pose4.pcd", cloud.select(keep))
+    (folder / "clouds" / "pose5.pcd").write_text("garbage\n")  # unreadable cloud
+    settings = CalibrationSettings(overlays=False, figures=False)
+    res = calibrate(
+        folder / "images",
+        folder / "clouds",
+        folder / "camera.yaml",
+        folder / "board.yaml",
+        tmp_path / "out",
+        settings,
+    )
+    rows = {c["id"]: c for c in res.report["captures"]}
+    assert not rows["pose2"]["used"] and rows["pose2"]["reason"].startswith("image:")
+    assert rows["pose3"]["reason"] == "no cloud with number 3 for image pose3.png"
+    assert not rows["pose4"]["used"] and rows["pose4"]["reason"].startswith("LiDAR:")
+    assert not rows["pose5"]["used"] and rows["pose5"]["reason"].startswith("cloud:")
+    assert res.report["n_used"] == 4
+    dt, dr = transform_difference(res.T_cam_lidar, gt["T_cam_lidar"])
+    assert dt < 0.02 and dr < 0.5
+    assert json.loads((tmp_path / "out" / "report.json").read_text())["n_used"] == 4
+
+
+def test_calibrate_wrong_intrinsics_size_raises_and_writes_report(sim_folder, tmp_path):
+    camera = read_yaml(sim_folder / "camera.yaml")
+    camera["width"], camera["height"] = 640, 480
+    write_yaml(tmp_path / "camera.yaml", camera)
+    with pytest.raises(
+        CalibrationError,
+        match=r"needs >= 3 usable captures, got 0.*0 of 8 "
+        r"captures usable; failed: pose1, .*image is 1280x960 but the camera "
+        r"intrinsics are for 640x480",
+    ):
+        calibrate(
+            sim_folder / "images",
+            sim_folder / "clouds",
+            tmp_path / "camera.yaml",
+            sim_folder / "board.yaml",
+            tmp_path / "out",
+        )
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["n_used"] == 0 and len(report["captures"]) == 8
+    assert all("640x480" in c["reason"] for c in report["captures"])
+
+
+def test_calibrate_board_size_disagreement_is_reported(sim_folder, tmp_path):
+    board = read_yaml(sim_folder / "board.yaml")
+    board["board_size_m"] = [0.70, 0.95]
+    write_yaml(tmp_path / "board.yaml", board)
+    settings = CalibrationSettings(overlays=False, figures=False, leave_one_out=False)
+    try:
+        res = calibrate(
+            sim_folder / "images",
+            sim_folder / "clouds",
+            sim_folder / "camera.yaml",
+            tmp_path / "board.yaml",
+            tmp_path / "out",
+            settings,
+        )
+        text = " ".join(res.report["warnings"])
+    except CalibrationError as exc:
+        text = str(exc)
+    assert "board size" in text or "board's size" in text
+
+
+# --------------------------------------------------------------------------- real data
+def test_calibrate_real_vlp16_few_captures(tmp_path):
+    data = shared_path("data", "acfr_vlp16_checkerboard")
+    for sub in ("images", "pcd"):
+        (tmp_path / sub).mkdir()
+    for n in (1, 4, 7, 30):
+        (tmp_path / "images" / f"pose{n}.png").symlink_to(data / "images" / f"pose{n}.png")
+        for kind in ("full", "target"):
+            (tmp_path / "pcd" / f"pose{n}_{kind}.pcd").symlink_to(
+                data / "pcd" / f"pose{n}_{kind}.pcd"
+            )
+    write_yaml(
+        tmp_path / "board.yaml",
+        {
+            "inner_corners": [5, 7],
+            "square_size_m": 0.095,
+            "board_size_m": [0.61, 0.85],
+            "pattern_offset_m": [0.002, 0.0],
+        },
+    )
+    settings = CalibrationSettings(overlays=False, figures=False)
+    res = calibrate(
+        tmp_path / "images",
+        str(tmp_path / "pcd" / "*_full.pcd"),
+        data / "camera_info.yaml",
+        tmp_path / "board.yaml",
+        tmp_path / "out",
+        settings,
+    )
+    assert res.report["n_used"] >= 3
+    assert res.report["mean"]["reprojection_error_px"] < 10
+    # the original tool's result (mean of calibration_quickstart.csv, as T_cam_lidar)
+    T_ref = np.array(
+        [
+            [0.0778, -0.9967, 0.0209, 0.0031],
+            [-0.1223, -0.0304, -0.9920, -0.1865],
+            [0.9894, 0.0746, -0.1242, -0.0861],
+            [0, 0, 0, 1],
+        ]
+    )
+    dt, dr = transform_difference(res.T_cam_lidar, T_ref)
+    assert dt < 0.06 and dr < 1.5

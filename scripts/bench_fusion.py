@@ -101,7 +101,8 @@ def bench_frame(ds, frame, runs, detector) -> str:
     read_t = timed(lambda: (ds.velodyne(frame), ds.calib(frame), ds.labels(frame)), runs)
     points, calib, labels = ds.velodyne(frame), ds.calib(frame), ds.labels(frame)
     boxes = label_boxes(labels)
-    camera, _ = calib.camera(2, 1242, 375)
+    height, width = ds.image(frame).shape[:2]
+    camera, _ = calib.camera(2, width, height)
     T_cam2, T_ref = calib.T_cam_velo(2), calib.T_cam0rect_velo
     ours = timed(lambda: fuse_boxes(points, boxes, camera, T_cam2, T_ref), runs)
     base = timed(

@@ -206,3 +206,56 @@ def test_project_command_draws_the_sweep(tmp_path, capsys):
     assert (tmp_path / "000134_points.png").stat().st_size > 10000
     assert "points in the image" in capsys.readouterr().out
     assert main(["project", "--image", "x.png", "--out", str(tmp_path)]) == 2
+
+
+def test_fuse_any_plate_from_files(tmp_path):
+    """The non-KITTI path: image, sweep, camera.yaml, extrinsics.yaml and a box file."""
+    from lidarcam.datasets.kitti import KittiObject
+    from lidarcam.io import write_yaml
+
+    kitti = KittiObject(SAMPLES / "kitti")
+    calib = kitti.calib("000134")
+    height, width = kitti.image("000134").shape[:2]
+    camera, _ = calib.camera(2, width, height)
+    write_yaml(tmp_path / "camera.yaml", camera.to_dict())
+    write_yaml(tmp_path / "extrinsics.yaml", {"T_cam_lidar": calib.T_cam_velo(2).tolist()})
+    root = SAMPLES / "kitti" / "training"
+    args = [
+        "fuse",
+        "--image",
+        str(root / "image_2" / "000134.png"),
+        "--cloud",
+        str(root / "velodyne" / "000134.bin"),
+        "--camera",
+        str(tmp_path / "camera.yaml"),
+        "--extrinsics",
+        str(tmp_path / "extrinsics.yaml"),
+        "--boxes",
+        str(root / "label_2" / "000134.txt"),
+        "--out",
+        str(tmp_path / "out"),
+    ]
+    assert main(args) == 0
+    plate = json.loads((tmp_path / "out" / "000134.json").read_text())
+    assert plate["frame_of_reference"] == "camera"
+    assert (
+        main(
+            [
+                "fuse",
+                "--kitti",
+                str(SAMPLES / "kitti"),
+                "--frame",
+                "000134",
+                "--out",
+                str(tmp_path / "k"),
+            ]
+        )
+        == 0
+    )
+    kit = json.loads((tmp_path / "k" / "000134.json").read_text())
+    for a, b in zip(plate["objects"], kit["objects"], strict=True):
+        # Same points; cam2_rect and cam0_rect are ~6 cm apart along x.
+        assert a["n_points"] == b["n_points"]
+        assert abs(a["distance_m"] - b["distance_m"]) < 0.1
+    (tmp_path / "extrinsics.yaml").write_text("T_cam_lidar: [[1, 0, 0]]\n")
+    assert main(args) == 2

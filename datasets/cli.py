@@ -25,6 +25,12 @@ def add_simulate(subparsers) -> None:
     p.add_argument("--lidar", default="vlp16", choices=sorted(LIDAR_MODELS), help="LiDAR model")
     p.add_argument("--camera", default="pinhole", choices=("pinhole", "fisheye"))
     p.add_argument("--camera-file", help="camera.yaml to use instead of the default --camera")
+    p.add_argument(
+        "--extrinsics",
+        metavar="YAML",
+        help="use the T_cam_lidar of this extrinsics.yaml (e.g. a real calibration) instead of "
+        "the default plate with seeded jitter",
+    )
     p.add_argument("--board", help="board.yaml (default: the ACFR board, 5x7 corners, 95 mm)")
     p.add_argument("--poses", type=int, default=10, help="number of captures")
     p.add_argument(
@@ -120,11 +126,32 @@ def settings_from_file(path):
         raise ConfigError(f"{path}: {exc}") from exc
 
 
+def extrinsic_from_file(path) -> tuple[tuple[float, ...], ...]:
+    """T_cam_lidar (4 rows of 4) from a YAML file with that key (``extrinsics.yaml``)."""
+    import numpy as np
+
+    from lidarcam.errors import ConfigError
+    from lidarcam.io import read_yaml
+
+    data = read_yaml(path)
+    if not isinstance(data, dict) or "T_cam_lidar" not in data:
+        raise ConfigError(f"{path}: expected a mapping with T_cam_lidar (4 rows of 4)")
+    try:
+        T = np.asarray(data["T_cam_lidar"], dtype=float).reshape(4, 4)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}: T_cam_lidar is not 4 rows of 4 numbers ({exc})") from exc
+    return tuple(tuple(float(v) for v in row) for row in T)
+
+
 def settings_from_args(args, board):
     from lidarcam.datasets.simulator import SimSettings
 
+    T_cam_lidar = None
+    if args.extrinsics:
+        T_cam_lidar = extrinsic_from_file(args.extrinsics)
     return SimSettings(
         board=board,
+        T_cam_lidar=T_cam_lidar,
         lidar=args.lidar,
         camera=args.camera,
         camera_file=args.camera_file,

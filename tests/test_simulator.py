@@ -30,6 +30,7 @@ from lidarcam.geometry import (
     transform_difference,
     transform_points,
 )
+from lidarcam.io import write_yaml
 
 SB_FLAGS = cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
 
@@ -395,6 +396,14 @@ def test_cli_simulate_smoke(tmp_path, capsys):
     assert truth["range_noise_m"] == 0.01 and len(truth["poses"]) == 2
     assert main(["-q", "simulate", "--noise", "3", "--out", str(tmp_path / "bad")]) == 2
     assert "standard deviation in metres" in capsys.readouterr().err
+    # A given extrinsic is used as the truth.
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R_CAM_LIDAR_AXES, [0.05, -0.2, 0.0]
+    write_yaml(tmp_path / "extrinsics.yaml", {"T_cam_lidar": T})
+    given = tmp_path / "given"
+    argv = ["-q", "simulate", "--extrinsics", str(tmp_path / "extrinsics.yaml"), "--no-images"]
+    assert main(argv + ["--poses", "1", "--out", str(given)]) == 0
+    np.testing.assert_allclose(read_ground_truth(given)["T_cam_lidar"], T)
     # The dumped settings repeat the run exactly.
     again = tmp_path / "again"
     assert (

@@ -57,7 +57,7 @@ log = logging.getLogger(__name__)
 REASON_NO_BOARD = "no plane of the board's size"
 REASON_FEW_RINGS = "too few rings on the board"
 REASON_FEW_POINTS = "too few points on the board"
-MAX_TRIM_SHARED_RINGS = 0.25  # share of trimmed-off points allowed on the board's rings
+MAX_TRIM_SHARED_RINGS = 0.25  # trimmed-off points on the kept rings, per kept point
 GROUND_CLEARANCE_M = 0.2  # a candidate whose rectangle comes closer to the ground ranks lower
 
 
@@ -130,7 +130,7 @@ class LidarBoardSettings:
     edge_compensation: float = 0.5
     rectangle_loss_scale_m: float = 0.01
     inside_margin_m: float = 0.04
-    max_refined_candidates: int = 4
+    max_refined_candidates: int = 6
     max_trim_diameter_m: float = 3.0
     hint_max_angle_deg: float = 80.0
     seed: int = 0
@@ -512,7 +512,10 @@ def _evaluate(
     origin = pts.mean(axis=0)
     origin = origin - (origin @ normal - d) * normal
     basis = plane_basis(normal, up)
-    q = (pts - origin) @ basis.T
+    # Range noise is along the beam: move each point along its own ray onto the plane (not
+    # orthogonally), which removes the in-plane scatter oblique views give the edge points.
+    scale = np.clip(d / np.where(np.abs(pts @ normal) > 1e-9, pts @ normal, d), 0.5, 2.0)
+    q = (pts * scale[:, None] - origin) @ basis.T
     rings = _rings_of(pts, None if ring_field is None else ring_field[index], settings.ring_gap_deg)
     az = azimuth_rad(pts)
     az = np.angle(np.exp(1j * (az - np.angle(np.exp(1j * az).mean()))))  # unwrap around board
@@ -547,36 +550,44 @@ def _evaluate(
     if diameter > np.hypot(w, h) + tol or width > min(w, h) + tol:
         cand.size_reason = f"too large (diameter {diameter:.2f} m, width {width:.2f} m)"
         if trim and diameter <= settings.max_trim_diameter_m and width <= max(w, h) + tol:
-            # A board on a stand, or held by a hand: keep the points of the densest w x h
-            # window of the plane and evaluate those.
-            keep = _densest_window(q, (w, h), settings.inside_margin_m)
-            # What is cut off must lie on other scan lines (a stand below the board), not
-            # continue the board's own rings (a wall cut into a board-sized piece).
-            cut_rings = np.isin(rings[~keep], np.unique(rings[keep]))
-            if (
-                settings.min_cluster_points <= keep.sum() < len(q)
-                and cut_rings.mean() <= MAX_TRIM_SHARED_RINGS
-            ):
-                trimmed = _evaluate(
-                    points,
-                    index[keep],
-                    cluster,
-                    ring_field,
-                    board,
-                    settings,
-                    up,
-                    n_refine,
-                    trim=False,
-                )
-                if trimmed.hull_q is not None:
-                    return trimmed
+            trimmed = _trimmed(
+                points, index, q, rings, cluster, ring_field, board, settings, up, n_refine
+            )
+            if trimmed is not None:
+                return trimmed
         return cand
     if diameter < max(w, h) - allowance:
         cand.size_reason = f"too small (diameter {diameter:.2f} m)"
         return cand
     cand.hull_q = hull_q
     _fit_check(cand, board, settings, n_refine)
+    # Points outside the fitted rectangle (strict test, also after a relaxed screening pass):
+    # try the densest board-sized window instead.
+    if trim and cand.rect.outside_max_m > settings.size_tolerance_m:
+        trimmed = _trimmed(
+            points, index, q, rings, cluster, ring_field, board, settings, up, n_refine
+        )
+        if trimmed is not None and trimmed.size_ok:
+            return trimmed
     return cand
+
+
+def _trimmed(points, index, q, rings, cluster, ring_field, board, settings, up, n_refine):
+    """A board on a stand, or held by a hand: the candidate made of the points of the densest
+    w x h window of the plane, or None when that is no cleaner cut."""
+    keep = _densest_window(q, board.board_size_m, settings.inside_margin_m)
+    # What is cut off must lie on other scan lines (a stand below the board), not continue
+    # the board's own rings (a wall cut into a board-sized piece).
+    n_cut_on_rings = int(np.isin(rings[~keep], np.unique(rings[keep])).sum())
+    if not (
+        settings.min_cluster_points <= keep.sum() < len(q)
+        and n_cut_on_rings <= MAX_TRIM_SHARED_RINGS * keep.sum()
+    ):
+        return None
+    trimmed = _evaluate(
+        points, index[keep], cluster, ring_field, board, settings, up, n_refine, trim=False
+    )
+    return trimmed if trimmed.hull_q is not None else None
 
 
 def _densest_window(
@@ -627,8 +638,11 @@ def _fit_check(cand: _Candidate, board: Board, settings: LidarBoardSettings, n_r
     cand.centre = cand.origin + rect.centre @ cand.basis
     tol = settings.size_tolerance_m
     allowance = tol + 2.0 * cand.ring_spacing_m
-    # The screening fit only sees grid angles: relax its shape test, the refined one decides.
-    max_rms = settings.max_edge_rms_m * (1.0 if cand.refined else 2.0)
+    max_rms = settings.max_edge_rms_m
+    if not cand.refined:
+        # The screening fit only sees grid angles, and with few rings a wrong angle inflates
+        # the extents: relax its tests (the refined fit decides), keep it for ranking.
+        tol, allowance, max_rms = 2.0 * tol + cand.ring_spacing_m, 1.5 * allowance, 2 * max_rms
     ew, eh = rect.extent_m
     cand.size_ok = False
     if ew > w + tol or eh > h + tol or rect.outside_max_m > tol:

@@ -97,16 +97,84 @@ def figure(path: Path, cloud, target, result, title: str) -> None:
     plt.close(fig)
 
 
+def _settings(args) -> LidarBoardSettings:
+    if args.edge_compensation is None:
+        return LidarBoardSettings()
+    return LidarBoardSettings(edge_compensation=args.edge_compensation)
+
+
+def simulated(args) -> int:
+    """Detection on simulated captures against the simulator's true board pose."""
+    from lidarcam.clouds import PointCloud
+    from lidarcam.datasets.simulator import SimSettings, Simulation
+
+    sim = Simulation.prepare(
+        SimSettings(lidar=args.sim, n_poses=args.sim_poses, seed=args.sim_seed, render_images=False)
+    )
+    settings = _settings(args)
+    rows = []
+    for i in range(args.sim_poses):
+        cap = sim.capture(i)
+        cloud = cap.cloud
+        if args.no_ring:
+            fields = {k: v for k, v in cloud.fields.items() if k != "ring"}
+            cloud = PointCloud(cloud.xyz, fields, cloud.source)
+        R, t = cap.T_lidar_board[:3, :3], cap.T_lidar_board[:3, 3]
+        centre = R @ sim.board.board_center + t
+        c0 = time.process_time()
+        try:
+            res = detect_lidar_board(cloud, sim.board, settings, source=cap.name)
+        except CaptureRejected as exc:
+            print(f"{cap.name:<7s} REJECTED {exc.reason} (true rings {cap.n_board_rings})")
+            rows.append(None)
+            continue
+        cpu = time.process_time() - c0
+        dc = float(np.linalg.norm(res.center_lidar - centre))
+        dn = float(np.degrees(np.arccos(np.clip(-res.normal_lidar @ R[:, 2], -1, 1))))
+        share = float(np.isin(res.indices, cap.board_indices).mean())
+        rows.append((dc, dn, res.n_rings, res.size_m, cpu, share))
+        print(
+            f"{cap.name:<7s} rings {res.n_rings:2d} dc {dc * 100:5.1f} cm dn {dn:5.2f} deg "
+            f"size {res.size_m[0]:.3f} x {res.size_m[1]:.3f} on-board {share:.3f} "
+            f"cpu {cpu * 1000:.0f} ms"
+        )
+    ok = [r for r in rows if r is not None]
+    print(
+        f"\n{args.sim}{' (no ring field)' if args.no_ring else ''}: found {len(ok)} / {len(rows)}"
+    )
+    if ok:
+        dc, dn = np.array([r[0] for r in ok]), np.array([r[1] for r in ok])
+        print(
+            f"centre error median {np.median(dc) * 100:.1f} cm (max {dc.max() * 100:.1f}), "
+            f"normal error median {np.median(dn):.2f} deg (max {dn.max():.2f}), rings "
+            f"{min(r[2] for r in ok)}-{max(r[2] for r in ok)}, share of our points on the "
+            f"board min {min(r[5] for r in ok):.3f}, cpu median "
+            f"{np.median([r[4] for r in ok]) * 1000:.0f} ms"
+        )
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
     parser.add_argument("--poses", type=int, nargs="*", default=list(range(1, 41)))
     parser.add_argument("--figures", type=Path, default=None)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument(
+        "--sim",
+        default=None,
+        help="instead of the real data: simulated captures of this LiDAR model (vlp16, ...)",
+    )
+    parser.add_argument("--sim-poses", type=int, default=20)
+    parser.add_argument("--sim-seed", type=int, default=1)
+    parser.add_argument("--no-ring", action="store_true", help="drop the ring field (--sim)")
+    parser.add_argument("--edge-compensation", type=float, default=None)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
+    if args.sim:
+        return simulated(args)
     csv = read_poses_csv(args.data / "poses.csv")
-    settings = LidarBoardSettings()
+    settings = _settings(args)
     rows = []
     for n in args.poses:
         cloud = read_cloud(args.data / "pcd" / f"pose{n}_full.pcd")

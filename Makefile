@@ -12,8 +12,10 @@ setup:
 
 demo: setup
 	$(BIN)/lidarcam fuse --kitti datasets/samples/kitti --frame 000134 --boxes labels --out $(DEMO_OUT)
+	$(BIN)/lidarcam fuse --kitti datasets/samples/kitti --frame 000114 --model default --out $(DEMO_OUT)/detector
 	$(BIN)/lidarcam bench kitti --kitti datasets/samples/kitti --boxes labels --out $(DEMO_OUT)/bench
-	@echo "demo: results in $(DEMO_OUT)/ (000134.json, 000134_fusion.png, bench/summary.json)"
+	@echo "demo: results in $(DEMO_OUT)/: 000134.json + 000134_fusion.png (label boxes),"
+	@echo "      detector/000114.json + detector/000114_fusion.png (bundled NanoDet), bench/summary.json"
 
 lint: setup
 	$(BIN)/ruff check .

@@ -78,6 +78,13 @@ def add_simulate(subparsers) -> None:
         metavar="DEG",
         help="per-beam elevation offsets (1 sigma, degrees)",
     )
+    p.add_argument(
+        "--range-bias-sigma",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="per-beam constant range offsets (1 sigma, metres)",
+    )
     p.add_argument("--no-stand", action="store_true", help="boards float (no post to the ground)")
     p.add_argument("--no-images", action="store_true", help="LiDAR only (fast)")
     p.add_argument("--blur", type=float, default=0.8, help="image blur sigma (pixels)")
@@ -163,6 +170,7 @@ def settings_from_args(args, board):
         min_rings=args.min_rings,
         pose_fov=args.pose_fov,
         beam_elevation_sigma_deg=args.beam_sigma,
+        beam_range_bias_sigma_m=args.range_bias_sigma,
         board_stand=not args.no_stand,
         render_images=not args.no_images,
         blur_sigma_px=args.blur,

@@ -138,6 +138,8 @@ class SimSettings:
         T_cam_lidar: an explicit extrinsic (4 rows of 4) instead of nominal + jitter.
         beam_elevation_sigma_deg: per-beam elevation offsets (1 sigma), drawn once per run,
             as an imperfect factory calibration would leave them.
+        beam_range_bias_sigma_m: per-beam constant range offsets (1 sigma, metres), drawn once
+            per run (recorded in the ground truth as ``lidar.range_bias_m``).
         intensity_noise: 1-sigma noise of the LiDAR intensity (0-255 scale).
         board_stand: put each board on a thin post down to the ground (clutter next to it).
         n_boxes: boxes scattered beside and behind the plate.
@@ -170,6 +172,7 @@ class SimSettings:
     extrinsic_jitter_deg: float = 1.0
     T_cam_lidar: tuple[tuple[float, ...], ...] | None = None
     beam_elevation_sigma_deg: float = 0.0
+    beam_range_bias_sigma_m: float = 0.0
     intensity_noise: float = 3.0
     board_stand: bool = True
     n_boxes: int = 4
@@ -200,6 +203,10 @@ class SimSettings:
             raise ConfigError(f"pose_fov must be 'lidar' or 'common', got {self.pose_fov!r}")
         if self.min_rings < 0:
             raise ConfigError(f"min_rings must be >= 0, got {self.min_rings}")
+        if not 0 <= self.beam_range_bias_sigma_m < 0.5:
+            raise ConfigError(
+                f"beam_range_bias_sigma_m must be in [0, 0.5) m, got {self.beam_range_bias_sigma_m}"
+            )
         if self.supersample < 1:
             raise ConfigError(f"supersample must be >= 1, got {self.supersample}")
         if not 0 <= self.exposure_jitter < 0.5:
@@ -260,7 +267,7 @@ def _rng(seed: int, *stream: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, *stream]))
 
 
-_EXTRINSIC, _SCENE, _POSES, _BEAMS, _SWEEP, _IMAGE = range(6)
+_EXTRINSIC, _SCENE, _POSES, _BEAMS, _SWEEP, _IMAGE, _RANGE_BIAS = range(7)
 
 
 # ---------------------------------------------------------------- extrinsic and scene
@@ -509,8 +516,11 @@ def simulate_sweep(
     rng: np.random.Generator,
     elevations_deg: np.ndarray | None = None,
     intensity_noise: float = 3.0,
+    range_bias_m: np.ndarray | None = None,
 ) -> tuple[PointCloud, np.ndarray]:
     """One sweep of ``model`` through a scene whose plane 0 is the board.
+
+    ``range_bias_m`` ((B,) metres, ring order) is added to every range of that beam.
 
     Returns:
         cloud: PointCloud with xyz (N, 3) metres (LiDAR frame) and fields ``intensity``
@@ -527,6 +537,8 @@ def simulate_sweep(
     dirs, ring, time_s = dirs[keep], ring[keep], time_s[keep]
     plane = hits.plane[keep]
     distance = hits.t[keep] + rng.normal(0.0, range_noise_m, plane.shape)
+    if range_bias_m is not None:
+        distance += np.asarray(range_bias_m, float)[ring]
     xyz = dirs * distance[:, None]
     material = np.full(plane.shape, -1, np.int64)
     on_plane = plane >= 0
@@ -618,6 +630,7 @@ class Simulation:
     T_cam_lidar: np.ndarray
     scene: StaticScene
     poses_T_cam_board: list[np.ndarray]
+    range_bias_m: np.ndarray
     _pixel_rays: PixelRays | None = field(default=None, repr=False)
     _background: np.ndarray | None = field(default=None, repr=False)
     _gain: np.ndarray | None = field(default=None, repr=False)
@@ -635,10 +648,24 @@ class Simulation:
             elevations = elevations + beams_rng.normal(
                 0.0, settings.beam_elevation_sigma_deg, elevations.shape
             )
+        range_bias = np.zeros(model.n_beams)
+        if settings.beam_range_bias_sigma_m > 0:
+            bias_rng = _rng(settings.seed, _RANGE_BIAS)
+            range_bias = bias_rng.normal(0.0, settings.beam_range_bias_sigma_m, model.n_beams)
         T_cam_lidar = nominal_extrinsic(settings)
         scene = build_static_scene(settings)
         poses = sample_board_poses(settings, camera, T_cam_lidar)
-        return cls(settings, camera, settings.board, model, elevations, T_cam_lidar, scene, poses)
+        return cls(
+            settings,
+            camera,
+            settings.board,
+            model,
+            elevations,
+            T_cam_lidar,
+            scene,
+            poses,
+            range_bias,
+        )
 
     @property
     def T_lidar_cam(self) -> np.ndarray:
@@ -673,6 +700,7 @@ class Simulation:
             _rng(s.seed, _SWEEP, index),
             self.elevations_deg,
             s.intensity_noise,
+            self.range_bias_m if s.beam_range_bias_sigma_m > 0 else None,
         )
         n_rings = int((np.bincount(cloud.fields["ring"][board_idx], minlength=1) >= 3).sum())
         corners_px, _ = self.camera.project(
@@ -722,6 +750,7 @@ class Simulation:
         s = self.settings
         lidar = self.lidar.to_dict()
         lidar["elevations_deg"] = [round(float(e), 5) for e in self.elevations_deg]
+        lidar["range_bias_m"] = [round(float(b), 6) for b in self.range_bias_m]
         return {
             "T_cam_lidar": self.T_cam_lidar,
             "T_lidar_cam": self.T_lidar_cam,

@@ -95,6 +95,7 @@ def test_unknown_lidar_is_a_config_error():
         ({"pose_fov": "wide"}, "pose_fov must be"),
         ({"supersample": 0}, "supersample must be"),
         ({"exposure_jitter": 0.7}, "exposure_jitter"),
+        ({"beam_range_bias_sigma_m": -0.1}, "beam_range_bias_sigma_m"),
         ({"T_cam_lidar": ((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0))}, "4 rows of 4"),
         ({"T_cam_lidar": tuple(tuple(r) for r in np.diag([2.0, 2.0, 2.0, 1.0]))}, "not a rotation"),
     ],
@@ -207,6 +208,20 @@ def test_per_beam_elevation_offsets_are_recorded_and_used(tmp_path):
     cloud = read_cloud(result.out_dir / truth["poses"][0]["cloud"])
     elevation = np.degrees(np.arctan2(cloud.xyz[:, 2], np.hypot(cloud.xyz[:, 0], cloud.xyz[:, 1])))
     np.testing.assert_allclose(elevation, elevations[cloud.fields["ring"]], atol=1e-3)
+
+
+def test_per_beam_range_biases_shift_each_ring():
+    base = SimSettings(n_poses=1, seed=6, range_noise_m=0.0, render_images=False)
+    biased = dataclasses.replace(base, beam_range_bias_sigma_m=0.02)
+    a, b = simulate_scene(base), simulate_scene(biased)
+    bias = b.simulation.range_bias_m
+    assert bias.shape == (16,) and 0.005 < np.abs(bias).max() < 0.1
+    ring = a.captures[0].cloud.fields["ring"]
+    shift = np.linalg.norm(b.captures[0].cloud.xyz, axis=1) - np.linalg.norm(
+        a.captures[0].cloud.xyz, axis=1
+    )
+    np.testing.assert_allclose(shift, bias[ring], atol=1e-9)
+    assert b.simulation.ground_truth([])["lidar"]["range_bias_m"][0] == round(bias[0], 6)
 
 
 def test_board_is_brighter_than_clutter_and_ground_darkest(vlp16_scene):

@@ -9,6 +9,15 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Show defaults, except None/False ones (their help says what happens)."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def add_simulate(subparsers) -> None:
     from lidarcam.datasets.lidar_models import LIDAR_MODELS
 
@@ -20,10 +29,15 @@ def add_simulate(subparsers) -> None:
             "board.yaml) plus ground_truth.yaml (T_cam_lidar and per-pose board poses) and "
             "ground_truth/poseN_board_indices.npy (the points that hit the board)."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_Formatter,
     )
     p.add_argument("--lidar", default="vlp16", choices=sorted(LIDAR_MODELS), help="LiDAR model")
-    p.add_argument("--camera", default="pinhole", choices=("pinhole", "fisheye"))
+    p.add_argument(
+        "--camera",
+        default="pinhole",
+        choices=("pinhole", "fisheye"),
+        help="pinhole 1280x960 plumb_bob, or fisheye 1920x1208 (the ACFR camera)",
+    )
     p.add_argument("--camera-file", help="camera.yaml to use instead of the default --camera")
     p.add_argument(
         "--extrinsics",
@@ -31,7 +45,9 @@ def add_simulate(subparsers) -> None:
         help="use the T_cam_lidar of this extrinsics.yaml (e.g. a real calibration) instead of "
         "the default plate with seeded jitter",
     )
-    p.add_argument("--board", help="board.yaml (default: the ACFR board, 5x7 corners, 95 mm)")
+    p.add_argument(
+        "--board", help="board.yaml (default: the ACFR board, 5x7 corners, 95 mm squares)"
+    )
     p.add_argument("--poses", type=int, default=10, help="number of captures")
     p.add_argument(
         "--noise",

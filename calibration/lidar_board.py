@@ -75,6 +75,8 @@ class LidarBoardSettings:
         ground_max_tilt_deg: largest angle between the ground normal and ``up_lidar``.
         ground_threshold_m: points this close to the ground plane (or below it) are ground.
         ground_min_depth_m: the ground must lie at least this far below the sensor.
+        ground_min_spread_m: the ground inliers' smaller horizontal standard deviation must
+            reach this (an area, not one level scan line).
         cluster_azimuth_tolerance_deg, cluster_elevation_tolerance_deg,
         cluster_range_tolerance_m: link distances of the clustering; the elevation one must
             exceed the ring spacing (2 deg on a VLP-16).
@@ -114,6 +116,7 @@ class LidarBoardSettings:
     ground_max_tilt_deg: float = 10.0
     ground_threshold_m: float = 0.08
     ground_min_depth_m: float = 0.3
+    ground_min_spread_m: float = 0.3
     cluster_azimuth_tolerance_deg: float = 1.0
     cluster_elevation_tolerance_deg: float = 2.5
     cluster_range_tolerance_m: float = 0.15
@@ -685,10 +688,17 @@ def _ground_mask(points: np.ndarray, settings: LidarBoardSettings, up: np.ndarra
     )
     if fit is None or fit[2].sum() < settings.min_cluster_points:
         return np.zeros(len(points), bool), None
-    normal, d, _ = fit
+    normal, d, inliers = fit
     if normal @ up < 0:
         normal, d = -normal, -d
     if -d < settings.ground_min_depth_m:  # the plane must pass below the sensor
+        return np.zeros(len(points), bool), None
+    # A ground is an area, not a line: the lowest ring across an upright board (all that a
+    # small region box may hold) is level too, and must not be taken for the ground.
+    flat = points[cand[inliers]] @ e.T
+    if np.linalg.svd(flat - flat.mean(axis=0), compute_uv=False)[1] / np.sqrt(len(flat)) < (
+        settings.ground_min_spread_m
+    ):
         return np.zeros(len(points), bool), None
     return points @ normal - d < settings.ground_threshold_m, (normal, float(d))
 

@@ -167,7 +167,9 @@ def main() -> int:
     )
     parser.add_argument("--sim-poses", type=int, default=20)
     parser.add_argument("--sim-seed", type=int, default=1)
-    parser.add_argument("--no-ring", action="store_true", help="drop the ring field (--sim)")
+    parser.add_argument(
+        "--no-ring", action="store_true", help="drop the ring field (rings from elevation)"
+    )
     parser.add_argument("--edge-compensation", type=float, default=None)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
@@ -178,6 +180,11 @@ def main() -> int:
     rows = []
     for n in args.poses:
         cloud = read_cloud(args.data / "pcd" / f"pose{n}_full.pcd")
+        if args.no_ring:
+            from lidarcam.clouds import PointCloud
+
+            fields = {k: v for k, v in cloud.fields.items() if k != "ring"}
+            cloud = PointCloud(cloud.xyz, fields, cloud.source)
         target = read_cloud(args.data / "pcd" / f"pose{n}_target.pcd").xyz
         t0, c0 = time.perf_counter(), time.process_time()
         try:

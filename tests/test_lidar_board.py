@@ -304,6 +304,18 @@ def test_region_box_limits_the_search():
         detect_lidar_board(cloud, BOARD, LidarBoardSettings(region_lidar=empty))
 
 
+def test_tight_region_without_ground_keeps_the_lowest_ring():
+    # The pipeline's guided pass: a box around the board that holds no ground. The board's
+    # level lowest ring must not be taken for the ground and removed.
+    true = board_rect((4.0, 0.0, -0.55), 0.0, 0.0)
+    cloud, hit = sweep([true, *room()], np.random.default_rng(13), noise_m=0.005)
+    box = (tuple(true.centre - 0.6), tuple(true.centre + 0.6))
+    full = detect_lidar_board(cloud, BOARD)
+    guided = detect_lidar_board(cloud, BOARD, LidarBoardSettings(region_lidar=box))
+    assert guided.n_rings == full.n_rings == len(np.unique(cloud.fields["ring"][hit == 0]))
+    assert np.linalg.norm(guided.center_lidar - true.centre) <= 0.04
+
+
 # ---------------------------------------------------------------- validation
 
 

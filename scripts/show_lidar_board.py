@@ -171,6 +171,11 @@ def main() -> int:
         "--no-ring", action="store_true", help="drop the ring field (rings from elevation)"
     )
     parser.add_argument("--edge-compensation", type=float, default=None)
+    parser.add_argument(
+        "--guided",
+        action="store_true",
+        help="region box (+0.3 m) and hint at poses.csv's centre, as calibrate's guided pass",
+    )
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     if args.sim:
@@ -186,9 +191,18 @@ def main() -> int:
             fields = {k: v for k, v in cloud.fields.items() if k != "ring"}
             cloud = PointCloud(cloud.xyz, fields, cloud.source)
         target = read_cloud(args.data / "pcd" / f"pose{n}_target.pcd").xyz
+        hint = {}
+        run_settings = settings
+        if args.guided:  # as calibrate's guided pass: a box around the expected centre + hint
+            from dataclasses import replace
+
+            centre = csv[n - 1, 6] / 1000.0
+            r = 0.5 * float(np.hypot(*BOARD.board_size_m)) + 0.3
+            run_settings = replace(settings, region_lidar=(tuple(centre - r), tuple(centre + r)))
+            hint = {"board_hint_lidar": centre}
         t0, c0 = time.perf_counter(), time.process_time()
         try:
-            res = detect_lidar_board(cloud, BOARD, settings, source=f"pose{n}")
+            res = detect_lidar_board(cloud, BOARD, run_settings, source=f"pose{n}", **hint)
             reason = ""
         except CaptureRejected as exc:
             res, reason = None, exc.reason
@@ -225,7 +239,7 @@ def main() -> int:
         if args.figures is not None:
             figure(args.figures / f"lidar_board_pose{n}.png", cloud, target, res, f"pose{n}")
     found = [r for r in rows if r["found"]]
-    print(f"\nfound {len(found)} / {len(rows)} (no hint)")
+    print(f"\nfound {len(found)} / {len(rows)} ({'guided' if args.guided else 'no hint'})")
     if found:
 
         def med(key):

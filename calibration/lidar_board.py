@@ -910,7 +910,7 @@ def detect_lidar_board(
         key=lambda c: (not enough(c), _score(c, board, hint_centre, hint_normal, ground_plane)),
     )[: settings.max_refined_candidates]
     for c in screened:
-        _fit_check(c, board, settings, n_refine=2)
+        _fit_check(c, board, settings, n_refine=1)
     sized = [c for c in screened if c.size_ok]
     good = [c for c in sized if enough(c)]
     if not good:

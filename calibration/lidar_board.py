@@ -9,19 +9,31 @@ Pipeline (:func:`detect_lidar_board`):
    ``ground_max_tilt_deg`` of ``up_lidar``); points within ``ground_threshold_m`` of it, or
    below it, are removed.
 3. **Clustering**: range-adaptive Euclidean clustering in (azimuth, elevation, range)
-   (:func:`~lidarcam.calibration.plane.scan_clusters`), so the board stays one cluster even
-   when its scan lines are 15 cm apart, yet separates from the wall behind it.
-4. **Planes**: in each cluster of plausible extent, up to ``max_planes_per_cluster`` planes
-   by sequential RANSAC (then least squares); each plane's inliers are split again into
-   connected pieces: these pieces are the candidates.
-5. **Board fit** per candidate: rings (the ``ring`` field, or elevation clustering), the two
+   (:func:`~lidarcam.calibration.plane.scan_clusters`; with a ``ring`` field, the faster
+   scan-line graph), so the board stays one cluster even when its scan lines are 15 cm
+   apart, yet separates from the wall behind it.
+4. **Planes**: in each cluster of plausible extent crossed by 2+ rings, up to
+   ``max_planes_per_cluster`` planes by sequential RANSAC (then least squares); each
+   plane's inliers are split again into connected pieces: these pieces are the candidates.
+5. **Board fit** per candidate: points are moved onto the plane along their own rays (range
+   noise is along the beam); rings (the ``ring`` field, or elevation clustering); the two
    end points of each ring's run (left and right edge, moved outward by half an azimuth
-   step, see :func:`ring_edge_points`), and a w x h rectangle fitted in the plane's 2-D
+   step, see :func:`ring_edge_points`); and a w x h rectangle fitted in the plane's 2-D
    coordinates (:func:`fit_rectangle_2d`): centre + in-plane angle, robust, with all points
-   inside. The board's up direction is not assumed: every in-plane angle is tried.
-6. **Checks**: board size (with ``size_tolerance_m``), rectangle shape (edge RMS), number
-   of rings and of points. The best passing candidate (or the one nearest the optional
-   hint) is refined once more on all cluster points inside the fitted rectangle.
+   inside. The board's up direction is not assumed: every in-plane angle is tried. A piece
+   larger than the board but at most ``max_trim_diameter_m`` across (a board on its stand,
+   or held) is cut to its densest w x h window, unless that cut runs along the board's own
+   rings (a wall cut into pieces).
+6. **Checks**: board size (with ``size_tolerance_m``; the deficit allowed grows by two ring
+   spacings, which sparse rings cannot resolve), rectangle shape (edge RMS), number of
+   rings and of points. A cheap screening fit (grid angles only) runs on every piece, the
+   full fit on the ``max_refined_candidates`` most promising. The best passing candidate
+   (edge RMS, rings, isolation in its cluster, clearance from the ground; or the one nearest
+   the optional hint) is refined once more on all its cluster's points inside the rectangle.
+
+Accuracy limit: an upright (axis-aligned) board's vertical position is only known to +/- half
+a ring spacing (the top and bottom edges fall between rings); a board turned ~45 deg has every
+edge crossed by rings and is located to a few millimetres.
 
 Failures raise :class:`~lidarcam.calibration.features.CaptureRejected` with the reason:
 ``no plane of the board's size ...``, ``too few rings on the board ...``,

@@ -44,6 +44,12 @@ def add_calibrate(subparsers) -> None:
         help="keep captures that are inconsistent with the others",
     )
     p.add_argument("--min-captures", type=int, default=3, help="usable captures required")
+    p.add_argument(
+        "--no-joint",
+        action="store_true",
+        help="skip the joint refinement of the board poses with the extrinsic "
+        "(faster; the image's PnP planes are then taken as exact)",
+    )
     p.set_defaults(func=run_calibrate)
 
 
@@ -87,7 +93,10 @@ def run_calibrate(args) -> int:
         export_ros="ros" in exports,
     )
     solver = replace(
-        settings.solver, reject_outliers=not args.no_reject, min_captures=args.min_captures
+        settings.solver,
+        reject_outliers=not args.no_reject,
+        min_captures=args.min_captures,
+        joint=not args.no_joint,
     )
     settings = replace(settings, solver=solver)
     result = calibrate(images, clouds, camera, board, args.out, settings)

@@ -22,10 +22,18 @@ first solve (1.4826 x median absolute residual per term, not below the settings'
 then the problem is solved again: the weights follow the data. The loss is robust (Huber at
 ``f_scale`` sigmas by default).
 
-Covariance: ``(J^T J)^-1 s^2`` with J the Jacobian of the whitened, robust-weighted residuals
-at the solution (central differences) and ``s^2 = sum(rho) / (m - 6)`` the reduced chi-square
-of the fit; order (rx, ry, rz, tx, ty, tz), units rad and m; rotation as the left
-perturbation above (about the camera frame's axes).
+Joint refinement (``SolverSettings.joint``, default on): after the rejection loop, the
+extrinsic is refined together with every board pose, from the image's inner corners (px)
+and the LiDAR terms above expressed in each board's frame (:func:`refine_joint`). The PnP
+planes are then no longer taken as exact: the LiDAR corrects their depth and tilt where the
+image is weak (far boards), the image fixes their in-plane position.
+
+Covariance (fixed-plane fit): ``(J^T J)^-1 s^2`` with J the Jacobian of the whitened,
+robust-weighted residuals at the solution (central differences) and
+``s^2 = sum(rho) / (m - 6)`` the reduced chi-square of the fit; order (rx, ry, rz, tx, ty,
+tz), units rad and m; rotation as the left perturbation above (about the camera frame's
+axes). For the joint fit, the extrinsic's 6x6 block of the same expression over all
+6 + 6n parameters (board poses marginalised).
 """
 
 from __future__ import annotations
@@ -70,6 +78,9 @@ class SolverSettings:
         min_captures: fewer usable captures raise CalibrationError.
         diversity_min: warn when the boards' normals spread less than this (smallest singular
             value of the stacked unit normals / sqrt(n); ~ sine of the typical tilt).
+        joint: after rejection, refine the extrinsic together with every board pose from the
+            image corners and the LiDAR terms (:func:`refine_joint`; ~10 s more for 40
+            captures; better where PnP's depth/tilt is the limit, e.g. boards far away).
     """
 
     point_sigma_m: float = 0.02
@@ -93,6 +104,7 @@ class SolverSettings:
     max_reject_fraction: float = 0.4
     min_captures: int = 3
     diversity_min: float = 0.1
+    joint: bool = True
 
     def __post_init__(self):
         for name in ("point_sigma_m", "edge_sigma_m", "corner_sigma_m", "pixel_sigma_px"):
@@ -138,6 +150,7 @@ class ExtrinsicResult:
     T_initial: np.ndarray | None = None
     n_residuals: int = 0
     reduced_chi2: float = float("nan")
+    loo_transforms: object = None  # joint fit: callable -> leave-one-out T per used capture
 
     @property
     def std_rad_m(self) -> np.ndarray:
@@ -267,7 +280,7 @@ def _build(captures, T0, board: Board, camera: CameraModel, s: SolverSettings) -
     empty3 = np.zeros((0, 3))
     uv = np.zeros((0, 2))
     corners_c = np.vstack(cc) if cc else empty3
-    if corners_c.shape[0]:
+    if corners_c.shape[0] and camera is not None:
         uv, _ = camera.project(corners_c)
     return _Problem(
         pts=np.vstack(pts),
@@ -557,6 +570,239 @@ def solve_planes_reference(
     return make_transform(R, t)
 
 
+# --------------------------------------------------------------------------- joint refinement
+@dataclass
+class _Joint:
+    """Stacked arrays of the joint problem (extrinsic + every board pose)."""
+
+    T0: np.ndarray
+    Rb0: np.ndarray  # (n, 3, 3) initial R_cam_board per capture (PnP)
+    tb0: np.ndarray  # (n, 3)
+    inner: np.ndarray  # (Nc, 3) inner corners, board frame
+    uv: np.ndarray  # (n * Nc, 2) detected corners
+    pts: np.ndarray  # (P, 3) LiDAR board points
+    pcap: np.ndarray  # (P,)
+    edge: np.ndarray  # (E, 3)
+    ecap: np.ndarray
+    corners_l: np.ndarray  # (C, 3) LiDAR corners, matched to ...
+    corners_b: np.ndarray  # (C, 3) ... the board's outer corners (board frame)
+    ccap: np.ndarray
+    half: np.ndarray
+    centre: np.ndarray
+
+
+def _joint_build(captures, T0, board: Board, s: SolverSettings) -> _Joint:
+    prob = _build(captures, T0, board, None, replace(s, use_pixels=False))
+    outer = board.outer_corner_points()
+    # _build matched the LiDAR corners to corners_cam, which follow outer_corner_points
+    corners_b = [outer for _ in np.unique(prob.capture_of["corner"])]
+    n = len(captures)
+    edge_cap = prob.capture_of["edge"]
+    return (
+        _Joint(
+            T0=T0,
+            Rb0=np.stack([c.image.T_cam_board[:3, :3] for c in captures]),
+            tb0=np.stack([c.image.T_cam_board[:3, 3] for c in captures]),
+            inner=board.inner_corner_points(),
+            uv=np.vstack([np.asarray(c.image.corners_px, dtype=np.float64) for c in captures]),
+            pts=prob.pts,
+            pcap=prob.capture_of["plane"],
+            edge=prob.edge if s.use_edges else np.zeros((0, 3)),
+            ecap=edge_cap if s.use_edges else np.zeros(0, int),
+            corners_l=prob.corners_l if s.use_corners else np.zeros((0, 3)),
+            corners_b=(np.vstack(corners_b) if corners_b and s.use_corners else np.zeros((0, 3))),
+            ccap=prob.capture_of["corner"] if s.use_corners else np.zeros(0, int),
+            half=prob.half,
+            centre=prob.centre,
+        )
+        if n
+        else None
+    )
+
+
+def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
+    n = J.Rb0.shape[0]
+    R, t = _pose(x[:6], J.T0)
+    xb = x[6:].reshape(n, 6)
+    Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
+    tb = J.tb0 + xb[:, 3:]
+    out = {}
+    Xc = np.einsum("nij,kj->nki", Rb, J.inner) + tb[:, None, :]
+    uv, _ = camera.project(Xc.reshape(-1, 3))
+    r = uv - J.uv
+    r[~np.isfinite(r)] = 1e3
+    out["image"] = r.ravel()
+
+    def to_board(p, cap):
+        pc = p @ R.T + t - tb[cap]
+        return np.einsum("pji,pj->pi", Rb[cap], pc)
+
+    # plane term: only the board-frame z is needed: n_i . (R p + t - tb_i), n_i = Rb_i[:, 2]
+    normals = Rb[:, :, 2]
+    pc = J.pts @ R.T + t
+    out["plane"] = (
+        np.einsum("pj,pj->p", pc, normals[J.pcap]) - np.einsum("nj,nj->n", normals, tb)[J.pcap]
+    )
+    if J.edge.shape[0]:
+        q = to_board(J.edge, J.ecap)
+        d = np.abs(q[:, :2] - J.centre) - J.half
+        out["edge"] = np.linalg.norm(np.clip(d, 0, None), axis=1) + np.minimum(d.max(axis=1), 0)
+    if J.corners_l.shape[0]:
+        out["corner"] = (to_board(J.corners_l, J.ccap) - J.corners_b).ravel()
+    return out
+
+
+JOINT_TERMS = ("image", "plane", "edge", "corner")
+
+
+def _joint_rows(J: _Joint) -> tuple[np.ndarray, np.ndarray]:
+    """(capture index, depends-on-extrinsic) of every residual row, in _joint_raw order."""
+    n = J.Rb0.shape[0]
+    nc = J.inner.shape[0]
+    caps = [np.repeat(np.arange(n), 2 * nc), J.pcap]
+    dep = [np.zeros(2 * nc * n, bool), np.ones(J.pcap.size, bool)]
+    if J.edge.shape[0]:
+        caps.append(J.ecap)
+        dep.append(np.ones(J.ecap.size, bool))
+    if J.corners_l.shape[0]:
+        caps.append(np.repeat(J.ccap, 3))
+        dep.append(np.ones(3 * J.ccap.size, bool))
+    return np.concatenate(caps), np.concatenate(dep)
+
+
+def _joint_sparsity(J: _Joint):
+    from scipy.sparse import lil_matrix
+
+    caps, dep = _joint_rows(J)
+    n = J.Rb0.shape[0]
+    A = lil_matrix((caps.size, 6 + 6 * n), dtype=int)
+    rows = np.arange(caps.size)
+    for j in range(6):
+        A[rows[dep], j] = 1
+        A[rows, 6 + 6 * caps + j] = 1
+    return A.tocsr()
+
+
+def refine_joint(
+    captures: Sequence[CaptureFeatures],
+    T_init: np.ndarray,
+    camera: CameraModel,
+    board: Board,
+    settings: SolverSettings | None = None,
+    sigmas: dict | None = None,
+) -> tuple[np.ndarray, dict]:
+    """Joint refinement of ``T_cam_lidar`` and every board pose ``T_cam_board``.
+
+    Unknowns: the extrinsic and one board pose per capture (6 + 6 n). Residuals: the image's
+    inner corners reprojected through each board pose (px, sigma ``image``), and the LiDAR
+    terms (plane, edge, corner) in each board's frame. The image alone fixes a board's
+    in-plane position well but its depth and tilt less so (PnP); the LiDAR measures the
+    plane directly: refining both together uses each sensor where it is strong. The sigmas
+    start from ``sigmas`` (the fixed-plane fit's) and the PnP RMS, and are re-estimated once
+    from the residuals (1.4826 MAD). The covariance is the extrinsic's 6x6 block of
+    ``(J^T J)^-1 s^2`` (board poses marginalised).
+
+    Returns:
+        (T_cam_lidar (4, 4), info) with ``covariance``, ``sigmas``, ``reduced_chi2``,
+        ``n_residuals``, ``T_cam_board`` (n, 4, 4) refined board poses and ``loo``: a
+        function giving the leave-one-out extrinsics (Gauss-Newton steps, see
+        :func:`leave_one_out_transforms`).
+    """
+    s = settings or SolverSettings()
+    T0 = check_transform(T_init, "T_init", tol=1e-4)
+    J = _joint_build(captures, T0, board, s)
+    n = len(captures)
+    rms = np.array([c.image.reprojection_rms_px for c in captures], dtype=np.float64)
+    rms = rms[np.isfinite(rms)]
+    sig = {
+        "image": max(float(np.median(rms)) if rms.size else 0.5, 0.05),
+        "plane": (sigmas or {}).get("plane", s.point_sigma_m),
+        "edge": (sigmas or {}).get("edge", s.edge_sigma_m),
+        "corner": (sigmas or {}).get("corner", s.corner_sigma_m),
+    }
+    sparsity = _joint_sparsity(J)
+
+    def whiten(raw, sg):
+        return np.concatenate([raw[k] / sg[k] for k in JOINT_TERMS if k in raw])
+
+    x = np.zeros(6 + 6 * n)
+    res = None
+    for _ in range(2):  # solve, re-estimate the sigmas, solve again
+        res = least_squares(
+            lambda v, sg=sig: whiten(_joint_raw(v, J, camera), sg),
+            x,
+            jac_sparsity=sparsity,
+            loss=s.loss,
+            f_scale=s.f_scale,
+            method="trf",
+            x_scale="jac",
+            max_nfev=40,
+            xtol=1e-8,
+            ftol=1e-8,
+        )
+        x = res.x
+        raw = _joint_raw(x, J, camera)
+        floors = {
+            "image": 0.02,
+            "plane": s.sigma_floor_fraction * s.point_sigma_m,
+            "edge": s.sigma_floor_fraction * s.edge_sigma_m,
+            "corner": s.sigma_floor_fraction * s.corner_sigma_m,
+        }
+        sig = {
+            k: (
+                max(1.4826 * float(np.median(np.abs(raw[k]))), floors[k])
+                if k in raw and raw[k].size >= 6
+                else sig[k]
+            )
+            for k in sig
+        }
+    R, t = _pose(x[:6], T0)
+    T = make_transform(R, t)
+    Jw = res.jac.toarray() if hasattr(res.jac, "toarray") else np.asarray(res.jac)
+    f = res.fun
+    m, p = f.size, x.size
+    chi2 = float(2 * res.cost / max(m - p, 1))
+    H = Jw.T @ Jw
+    try:
+        cov = np.linalg.inv(H)[:6, :6] * chi2
+    except np.linalg.LinAlgError:
+        cov = np.full((6, 6), np.inf)
+    xb = x[6:].reshape(n, 6)
+    Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
+    T_boards = np.stack([make_transform(Rb[i], J.tb0[i] + xb[i, 3:]) for i in range(n)])
+    w = np.sqrt(_loss_weights((f / s.f_scale) ** 2, s.loss))
+    rw = f * w
+    caps, _ = _joint_rows(J)
+
+    def loo() -> list[np.ndarray]:
+        out = []
+        g = Jw.T @ rw
+        for k in range(n):
+            rows = caps == k
+            keep = np.ones(p, bool)
+            keep[6 + 6 * k : 12 + 6 * k] = False
+            Jk = Jw[rows][:, keep]
+            Hk = H[np.ix_(keep, keep)] - Jk.T @ Jk
+            gk = g[keep] - Jk.T @ rw[rows]
+            try:
+                dx = -np.linalg.solve(Hk, gk)
+            except np.linalg.LinAlgError:
+                out.append(T)
+                continue
+            Rk, tk = _pose(dx[:6], T)
+            out.append(make_transform(Rk, tk))
+        return out
+
+    return T, {
+        "covariance": cov,
+        "sigmas": sig,
+        "reduced_chi2": chi2,
+        "n_residuals": m,
+        "T_cam_board": T_boards,
+        "loo": loo,
+    }
+
+
 # --------------------------------------------------------------------------- full solve
 def _outlier(errors: dict[int, CaptureError], s: SolverSettings) -> tuple[int, float, str] | None:
     """The worst inconsistent capture: (index, score > 1, reason), or None."""
@@ -638,6 +884,10 @@ def solve_extrinsic(
         rejected[i] = reason
         active.remove(i)
         # warm start from the current solution (the robust loss kept the outlier's pull small)
+    loo_fn = None
+    if s.joint:
+        T, info = refine_joint([captures[i] for i in active], T, camera, board, s, info["sigmas"])
+        loo_fn = info["loo"]
     all_errors = {i: capture_error(T, c.image, c.lidar, camera) for i, c in enumerate(captures)}
     warn = diversity_warning([captures[i] for i in active], s.diversity_min)
     if warn:
@@ -658,6 +908,7 @@ def solve_extrinsic(
         T_initial=T_init,
         n_residuals=info["n_residuals"],
         reduced_chi2=info["reduced_chi2"],
+        loo_transforms=loo_fn,
     )
 
 

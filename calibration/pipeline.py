@@ -16,7 +16,7 @@ import logging
 import os
 import time
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,7 @@ from lidarcam.errors import CalibrationError, ConfigError, DataError
 from lidarcam.geometry import invert_transform, transform_points
 
 from .board import Board
-from .capture_errors import CaptureError, leave_one_out
+from .capture_errors import CaptureError, capture_error, leave_one_out
 from .extrinsic import CaptureFeatures, ExtrinsicResult, SolverSettings, solve_extrinsic
 from .features import CaptureRejected
 
@@ -315,7 +315,7 @@ def _guess(outcomes, camera, board, settings) -> np.ndarray | None:
     """A quick extrinsic (as T_lidar_cam) from the captures so far, or None if it fails."""
     feats = [o.features for o in outcomes if o.features is not None]
     try:
-        res = solve_extrinsic(feats, camera, board, settings.solver)
+        res = solve_extrinsic(feats, camera, board, replace(settings.solver, joint=False))
     except CalibrationError:
         return None
     return invert_transform(res.T_cam_lidar)
@@ -411,8 +411,9 @@ def solve_outcomes(
     board: Board,
     settings: CalibrationSettings,
 ) -> tuple[ExtrinsicResult, list[CaptureOutcome]]:
-    """Solve from the captures with features; with ``guide_lidar``, re-detect every LiDAR
-    board guided by that solution (:func:`second_pass`) and solve again when any changed.
+    """Solve from the captures with features; with ``guide_lidar``, first a quick
+    fixed-plane solve that guides a re-detection of every LiDAR board (:func:`second_pass`),
+    then the full solve.
 
     Returns:
         (result, the outcomes with features, in the order ``result`` indexes them).
@@ -420,10 +421,10 @@ def solve_outcomes(
         CalibrationError: too few usable captures; names the failed captures and reasons.
     """
 
-    def solve():
+    def solve(solver):
         good = [o for o in outcomes if o.features is not None]
         try:
-            return solve_extrinsic([o.features for o in good], camera, board, settings.solver), good
+            return solve_extrinsic([o.features for o in good], camera, board, solver), good
         except CalibrationError as exc:
             failed = _failure_summary(outcomes)
             raise CalibrationError(
@@ -431,13 +432,11 @@ def solve_outcomes(
                 + (f"; failed: {failed}" if failed else "")
             ) from exc
 
-    result, good = solve()
-    if settings.guide_lidar:
+    if settings.guide_lidar:  # a quick first solve to guide the second LiDAR pass
+        result, good = solve(replace(settings.solver, joint=False))
         changed = second_pass(outcomes, result.T_cam_lidar, board, settings)
         log.info("second LiDAR pass guided by the first solution: %d boards changed", changed)
-        if changed:
-            result, good = solve()
-    return result, good
+    return solve(settings.solver)
 
 
 def calibrate(
@@ -521,7 +520,10 @@ def calibrate(
         log.warning(size_warning)
     t0 = time.perf_counter()
     loo = {}
-    if settings.leave_one_out:
+    if settings.leave_one_out and result.loo_transforms is not None and len(result.used) >= 4:
+        for i, T_loo in zip(result.used, result.loo_transforms()):
+            loo[i] = capture_error(T_loo, features[i].image, features[i].lidar, camera)
+    elif settings.leave_one_out:
         loo = leave_one_out(
             features,
             result.used,

@@ -172,16 +172,15 @@ def fuse_boxes(
     # Rays of a box's left and right sides, in the reference frame, for the completion.
     T_ref_cam = T_ref_lidar @ np.linalg.inv(T_cam_lidar)
 
-    def side_rays(box):
-        v_mid = (box[1] + box[3]) / 2
-        rays = camera.unproject(np.array([[box[0], v_mid], [box[2], v_mid]]))
-        rays = rays @ T_ref_cam[:3, :3].T
-        return T_ref_cam[:3, 3], rays[0], rays[1]
-
     parsed = [_box_tuple(b) for b in boxes]
     for box, _, _ in parsed:
         if not (np.isfinite(box).all() and box[2] > box[0] and box[3] > box[1]):
             raise DataError(f"box {list(box)}: expected finite x1 < x2, y1 < y2 (pixels)")
+    # Rays of each box's left and right sides, in the reference frame, for the completion.
+    sides = np.array([[(b[0], (b[1] + b[3]) / 2), (b[2], (b[1] + b[3]) / 2)] for b, _, _ in parsed])
+    side_dirs = np.zeros((0, 2, 3))
+    if parsed:
+        side_dirs = (camera.unproject(sides.reshape(-1, 2)) @ T_ref_cam[:3, :3].T).reshape(-1, 2, 3)
 
     def candidates(box, margin):
         w, h = box[2] - box[0], box[3] - box[1]
@@ -245,7 +244,7 @@ def fuse_boxes(
                 basis,
                 ground_offset,
                 settings.near_quantile,
-                side_rays(box),
+                (T_ref_cam[:3, 3], side_dirs[k, 0], side_dirs[k, 1]),
             )
             center = center.tolist()
         else:
@@ -299,8 +298,7 @@ def _frustum(idx, box, P, uv, labels, inside, settings):
         return None
     pts = P[idx]
     ranges = np.sqrt((pts**2).sum(axis=1))
-    _, compact = np.unique(labels[idx], return_inverse=True)
-    return idx, in_box, pts, ranges, compact.reshape(-1), uv[idx]
+    return idx, in_box, pts, ranges, labels[idx], uv[idx]
 
 
 def _assign(frusta, parsed, fy, settings, n_points):

@@ -209,10 +209,10 @@ def test_calibrate_board_size_disagreement_is_reported(sim_folder, tmp_path):
     board["board_size_m"] = [0.70, 0.95]
     write_yaml(tmp_path / "board.yaml", board)
     settings = CalibrationSettings(overlays=False, figures=False, leave_one_out=False)
-    try:
+    try:  # 5 captures are enough to see it
         res = calibrate(
-            sim_folder / "images",
-            sim_folder / "clouds",
+            str(sim_folder / "images" / "pose[1-5].png"),
+            str(sim_folder / "clouds" / "pose[1-5].pcd"),
             sim_folder / "camera.yaml",
             tmp_path / "board.yaml",
             tmp_path / "out",

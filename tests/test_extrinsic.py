@@ -27,6 +27,7 @@ from lidarcam.geometry import (
 )
 
 BOARD = Board((5, 7), 0.095, (0.61, 0.85), (0.002, 0.0))
+FIXED = SolverSettings(joint=False)  # the fixed-plane solver (the joint one has its own test)
 CAMERA = CameraModel.pinhole([[1000, 0, 960], [0, 1000, 600], [0, 0, 1]], 1920, 1200)
 # camera frame (z forward) from a LiDAR frame (x forward, z up), 10 cm offset, small tilt
 T_TRUE = make_transform(
@@ -114,7 +115,7 @@ def test_initial_estimate_exact_without_noise():
 
 def test_solver_recovers_truth_exactly_without_noise():
     caps = make_captures(6, seed=1)
-    res = solve_extrinsic(caps, CAMERA, BOARD)
+    res = solve_extrinsic(caps, CAMERA, BOARD, FIXED)
     dt, dr = transform_difference(res.T_cam_lidar, T_TRUE)
     assert dt < 1e-6 and dr < 1e-5
     assert res.used == list(range(6)) and not res.rejected
@@ -124,7 +125,7 @@ def test_solver_recovers_truth_exactly_without_noise():
 
 def test_solver_with_noise_within_tolerance_and_covariance_honest():
     caps = make_captures(20, seed=2, noise_m=0.02)
-    res = solve_extrinsic(caps, CAMERA, BOARD)
+    res = solve_extrinsic(caps, CAMERA, BOARD, FIXED)
     dt, dr = transform_difference(res.T_cam_lidar, T_TRUE)
     assert dt < 0.01 and dr < 0.2
     std = res.std_rad_m
@@ -153,7 +154,7 @@ def test_outlier_capture_rejected_with_reason():
     # the LiDAR saw a different board pose than the camera (e.g. the board moved)
     wrong = make_capture(rng, shift @ bad.image.T_cam_board, noise_m=0.01, cid=bad.id)
     caps[5] = CaptureFeatures(bad.id, bad.image, wrong.lidar)
-    res = solve_extrinsic(caps, CAMERA, BOARD)
+    res = solve_extrinsic(caps, CAMERA, BOARD, FIXED)
     assert 5 in res.rejected and 5 not in res.used
     assert "inconsistent with the other captures" in res.rejected[5]
     assert len(res.rejected) == 1
@@ -169,13 +170,13 @@ def test_parallel_boards_warn_and_covariance_shows_it():
         make_captures(6, seed=5, parallel=True, noise_m=0.01),
         CAMERA,
         BOARD,
-        SolverSettings(reject_outliers=False),
+        SolverSettings(reject_outliers=False, joint=False),
     )
     assert any("nearly parallel" in w for w in res.warnings)
-    good = solve_extrinsic(make_captures(6, seed=5, noise_m=0.01), CAMERA, BOARD)
+    good = solve_extrinsic(make_captures(6, seed=5, noise_m=0.01), CAMERA, BOARD, FIXED)
     assert not any("pose diversity" in w for w in good.warnings)
     # with planes only, parallel boards leave the in-plane translation free: huge/inf sigma
-    planes = SolverSettings(reject_outliers=False, use_edges=False, use_corners=False)
+    planes = SolverSettings(reject_outliers=False, use_edges=False, use_corners=False, joint=False)
     bad = solve_extrinsic(
         make_captures(6, seed=5, parallel=True, noise_m=0.01), CAMERA, BOARD, planes
     )
@@ -201,7 +202,7 @@ def test_settings_validated():
 
 def test_leave_one_out_close_to_full_fit():
     caps = make_captures(8, seed=6, noise_m=0.01)
-    res = solve_extrinsic(caps, CAMERA, BOARD)
+    res = solve_extrinsic(caps, CAMERA, BOARD, FIXED)
     loo = leave_one_out(caps, res.used, res.T_cam_lidar, CAMERA, BOARD)
     assert set(loo) == set(res.used)
     for i, e in loo.items():
@@ -209,3 +210,41 @@ def test_leave_one_out_close_to_full_fit():
         # left out, a capture fits no better than when it was in the fit
         assert e.reprojection_error_px >= full.reprojection_error_px - 0.5
         assert e.reprojection_error_px < 20
+
+
+def test_joint_refinement_exact_and_corrects_biased_pnp():
+    rng = np.random.default_rng(7)
+    caps = make_captures(8, seed=7)
+    res = solve_extrinsic(caps, CAMERA, BOARD)  # joint is the default
+    dt, dr = transform_difference(res.T_cam_lidar, T_TRUE)
+    assert dt < 1e-5 and dr < 1e-4
+    loo = res.loo_transforms()
+    assert len(loo) == 8 and max(transform_difference(T, T_TRUE)[0] for T in loo) < 1e-4
+    # PnP planes off by 1-2 cm in depth (as far boards give), corners exact: the joint fit
+    # moves the boards onto the LiDAR planes, the fixed-plane fit inherits the depth error
+    biased = []
+    for c in make_captures(12, seed=8, noise_m=0.005):
+        T = c.image.T_cam_board.copy()
+        T[:3, 3] *= 1 + rng.uniform(0.004, 0.008)  # too far, like a slightly small board
+        im = c.image
+        biased.append(
+            CaptureFeatures(
+                c.id,
+                type(im)(
+                    im.corners_px,
+                    T,
+                    im.normal_cam,
+                    transform_points(T, BOARD.board_center[None])[0],
+                    transform_points(T, BOARD.outer_corner_points()),
+                    im.reprojection_rms_px,
+                ),
+                c.lidar,
+            )
+        )
+    fixed = solve_extrinsic(biased, CAMERA, BOARD, FIXED)
+    joint = solve_extrinsic(biased, CAMERA, BOARD)
+    assert (
+        transform_difference(joint.T_cam_lidar, T_TRUE)[0]
+        < 0.5 * transform_difference(fixed.T_cam_lidar, T_TRUE)[0]
+    )
+    assert res.covariance.shape == (6, 6) and np.isfinite(joint.covariance).all()

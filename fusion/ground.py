@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lidarcam.geometry import dot3
+
 
 @dataclass(frozen=True)
 class GroundSettings:
@@ -42,7 +44,7 @@ def fit_ground_plane(
     up /= np.linalg.norm(up)
     if points.shape[0] < 50:
         return None
-    height = points @ up
+    height = dot3(points, up)
     # Candidates: the lower part of the cloud (the ground is below most objects).
     low = np.flatnonzero(height <= np.percentile(height, 40))
     rng = np.random.default_rng(seed)
@@ -63,7 +65,7 @@ def fit_ground_plane(
         return None
     normals, p0 = normals[ok], p0[ok]
     d = -(normals * p0).sum(axis=1)
-    dist = np.abs(cand @ normals.T + d)  # (n_cand, n_planes)
+    dist = np.abs(np.einsum("nk,pk->np", cand, normals) + d)  # (n_cand, n_planes), no BLAS
     counts = (dist < settings.inlier_m).sum(axis=0)
     k = int(np.argmax(counts))
     best_count = int(counts[k])
@@ -84,4 +86,4 @@ def ground_mask(points: np.ndarray, plane: np.ndarray | None, clearance_m: float
     """(N,) bool: True for points on the ground (below ``clearance_m`` above the plane)."""
     if plane is None:
         return np.zeros(points.shape[0], dtype=bool)
-    return points @ plane[:3] + plane[3] < clearance_m
+    return dot3(points, plane[:3]) + plane[3] < clearance_m

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from lidarcam.fusion.priors import ClassPrior
+from lidarcam.geometry import dot3
 
 _ANGLES = np.radians(np.arange(0.0, 90.0, 2.0))
 _COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
@@ -91,13 +92,13 @@ def object_box(
         definitions as the KITTI ground truth (box centre, nearest point of the 3-D box).
     """
     basis = up if np.shape(up) == (3, 3) else ground_basis(up)
-    q = points @ basis[:2].T
-    h = points @ basis[2]
+    q = np.stack([dot3(points, basis[0]), dot3(points, basis[1])], axis=1)
+    h = dot3(points, basis[2])
     # The heading from at most 160 points (evenly picked): the criterion is a sum over points.
     step = max(1, q.shape[0] // 160)
     theta = _best_heading(q[::step]) if q.shape[0] >= 3 else 0.0
     axes = np.array([[np.cos(theta), np.sin(theta)], [-np.sin(theta), np.cos(theta)]])
-    coords = q @ axes.T
+    coords = np.einsum("nk,ak->na", q, axes)
     spans = [_robust_span(coords[:, i], quantile) for i in range(2)]
     ext = np.array([hi - lo for lo, hi in spans])
     centroid = coords.mean(axis=0)

@@ -79,6 +79,12 @@ def transform_points(T_to_from: np.ndarray, points_from: np.ndarray) -> np.ndarr
     return out
 
 
+def dot3(points: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(N,) ``points[:, :3] @ v`` without BLAS (whose threads cost more than they save on
+    arrays this size, and contend with the caller's own threads)."""
+    return points[:, 0] * v[0] + points[:, 1] * v[1] + points[:, 2] * v[2]
+
+
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll) (ROS / URDF convention, radians)."""
     return Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()

@@ -24,6 +24,13 @@ VEHICLE_CLASSES = ("Car", "Van", "Truck")
 PEOPLE_CLASSES = ("Pedestrian", "Person_sitting", "Cyclist")
 
 
+def read_velodyne(path: str | os.PathLike) -> np.ndarray:
+    """A KITTI sweep as stored: (N, 4) float32 x y z reflectance, checked like
+    :func:`lidarcam.clouds.read_cloud` (size a multiple of 16 bytes, finite, not empty)."""
+    cloud = read_cloud(path)
+    return np.column_stack([cloud.xyz, cloud.fields["intensity"]]).astype(np.float32)
+
+
 def _read_key_values(path: Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise DataError(f"{path}: calibration file not found")
@@ -210,8 +217,8 @@ class KittiObject:
         return read_labels(self.path("label_2", frame))
 
     def velodyne(self, frame: str) -> np.ndarray:
-        """(N, 4) float64: x y z (velo frame, metres) and reflectance."""
-        return read_cloud(self.path("velodyne", frame)).as_array(("intensity",))
+        """(N, 4) float32 as stored: x y z (velo frame, metres) and reflectance."""
+        return read_velodyne(self.path("velodyne", frame))
 
     def image(self, frame: str, camera: int = 2) -> np.ndarray:
         return read_image(self.path(f"image_{camera}", frame))
@@ -276,7 +283,8 @@ class KittiRawFrames:
         return sorted(images & clouds)
 
     def velodyne(self, frame: str) -> np.ndarray:
-        return read_cloud(self.velo_dir / f"{frame}.bin").as_array(("intensity",))
+        """(N, 4) float32 as stored: x y z (velo frame, metres) and reflectance."""
+        return read_velodyne(self.velo_dir / f"{frame}.bin")
 
     def image(self, frame: str) -> np.ndarray:
         return read_image(self.image_dir / f"{frame}.png")

@@ -26,8 +26,8 @@ class GroundSettings:
     max_tilt_deg: float = 15.0
     inlier_m: float = 0.08
     clearance_m: float = 0.2
-    iterations: int = 40
-    sample: int = 2500
+    iterations: int = 32
+    sample: int = 1500
 
 
 def fit_ground_plane(

@@ -13,8 +13,14 @@ from lidarcam.errors import DataError
 
 
 def as_points(points: np.ndarray, name: str = "points", min_cols: int = 3) -> np.ndarray:
-    """Validate an (N, >=3) finite array of points and return it as float64."""
-    arr = np.asarray(points, dtype=np.float64)
+    """Validate an (N, >=3) finite array of points.
+
+    float32 input stays float32 (KITTI sweeps are stored so; projecting them in float32 is
+    exact to micrometres and twice as fast); anything else becomes float64.
+    """
+    arr = np.asarray(points)
+    if arr.dtype != np.float32:
+        arr = np.asarray(arr, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] < min_cols:
         raise DataError(f"{name}: expected an (N, {min_cols}) array, got shape {arr.shape}")
     # Whole contiguous array first (fast); only when that fails look at x, y, z alone.

@@ -62,6 +62,7 @@ def _project_valid(pts, T_cam_lidar, camera, min_depth_m) -> Projection:
     # Columns as contiguous arrays: elementwise work on them is several times faster than on
     # the strided columns of an (N, 3) array (this is the hot path of fusion).
     x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))
+    T_cam_lidar = T_cam_lidar.astype(pts.dtype)  # float32 sweeps stay float32
     r = T_cam_lidar[2]
     zc = x * r[0] + y * r[1] + z * r[2] + r[3]
     front = np.flatnonzero(zc > min_depth_m)
@@ -82,7 +83,8 @@ def _project_valid(pts, T_cam_lidar, camera, min_depth_m) -> Projection:
         ok &= camera.in_image(uv)
         uv = uv[ok]
     index = front[ok]
-    points_cam = np.stack([xc[ok], yc[ok], zc[ok]], axis=1)
+    points_cam = np.stack([xc[ok], yc[ok], zc[ok]], axis=1).astype(np.float64)
+    uv = uv.astype(np.float64)
     return Projection(uv, points_cam[:, 2].copy(), index.astype(np.int64), points_cam)
 
 

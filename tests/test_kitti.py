@@ -34,7 +34,8 @@ def test_sample_frames_and_chain(sample_kitti):
     R0 = np.eye(4)
     R0[:3, :3] = calib.R0_rect
     h = np.hstack([pts[:, :3], np.ones((len(pts), 1))]) @ (calib.P[2] @ R0 @ calib.T_cam0_velo).T
-    np.testing.assert_allclose(proj.uv, h[proj.index, :2] / h[proj.index, 2:3], atol=1e-6)
+    # float32 sweeps are projected in float32: within a thousandth of a pixel.
+    np.testing.assert_allclose(proj.uv, h[proj.index, :2] / h[proj.index, 2:3], atol=1e-3)
     assert len(proj) > 0.95 * len(pts)  # the bundled sweeps are cropped to the camera view
 
 

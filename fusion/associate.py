@@ -277,14 +277,17 @@ def _median_depth(P: np.ndarray, sel: np.ndarray) -> float:
     return float(np.median(P[sel, 2])) if sel.size else np.inf
 
 
+_GRID16 = np.linspace(0.0, 1.0, 16)
+
+
 def _overlap_by_nearer(k: int, parsed, rank: np.ndarray) -> float:
     """Share of box k's area covered by the union of boxes settled as nearer (16x16 raster)."""
     nearer = np.array([parsed[j][0] for j in range(len(parsed)) if rank[j] < rank[k]])
     if nearer.size == 0:
         return 0.0
     x1, y1, x2, y2 = parsed[k][0]
-    gx = np.linspace(x1, x2, 16)
-    gy = np.linspace(y1, y2, 16)
+    gx = x1 + (x2 - x1) * _GRID16
+    gy = y1 + (y2 - y1) * _GRID16
     in_x = (gx[None, :] >= nearer[:, :1]) & (gx[None, :] <= nearer[:, 2:3])  # (B, 16)
     in_y = (gy[None, :] >= nearer[:, 1:2]) & (gy[None, :] <= nearer[:, 3:4])
     covered = (in_y[:, :, None] & in_x[:, None, :]).any(axis=0)
@@ -382,8 +385,8 @@ def _choose(frustum, box, label, fy, settings, owned):
     order = np.argsort(lab_in, kind="stable")
     members_all = inside[order]
     sorted_lab = lab_in[order]
-    starts = np.flatnonzero(np.r_[True, sorted_lab[1:] != sorted_lab[:-1]])
-    counts = np.diff(np.r_[starts, sorted_lab.size])
+    starts = np.concatenate(([0], np.flatnonzero(sorted_lab[1:] != sorted_lab[:-1]) + 1))
+    counts = np.diff(np.append(starts, sorted_lab.size))
     top = np.argsort(-counts, kind="stable")[:6]
     g = pts[members_all]
     guv = uv_box[members_all]

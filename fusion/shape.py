@@ -13,9 +13,6 @@ import numpy as np
 from lidarcam.fusion.priors import ClassPrior
 from lidarcam.geometry import dot3
 
-_ANGLES = np.radians(np.arange(0.0, 90.0, 2.0))
-_COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
-
 
 def nearest_range_m(points: np.ndarray, quantile: float = 0.02) -> float:
     """Robust range (metres) from the frame origin to the nearest surface of (N, 3) points:
@@ -36,15 +33,26 @@ def ground_basis(up: np.ndarray) -> np.ndarray:
     return np.stack([e_a, np.cross(up, e_a), up])
 
 
-def _best_heading(q: np.ndarray) -> float:
-    """L-shape fitting (Zhang et al. 2017, closeness criterion) of (N, 2) ground-plane points;
-    returns the rectangle's heading in [0, pi/2)."""
-    c1 = q[:, :1] * _COS + q[:, 1:2] * _SIN
-    c2 = -q[:, :1] * _SIN + q[:, 1:2] * _COS
+def _closeness(q: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Closeness criterion (Zhang et al. 2017) of (N, 2) points for each heading."""
+    cos, sin = np.cos(angles), np.sin(angles)
+    c1 = q[:, :1] * cos + q[:, 1:2] * sin
+    c2 = -q[:, :1] * sin + q[:, 1:2] * cos
     d1 = np.minimum(c1.max(axis=0) - c1, c1 - c1.min(axis=0))
     d2 = np.minimum(c2.max(axis=0) - c2, c2 - c2.min(axis=0))
-    closeness = (1.0 / np.maximum(np.minimum(d1, d2), 0.05)).sum(axis=0)
-    return float(_ANGLES[int(np.argmax(closeness))])
+    return (1.0 / np.maximum(np.minimum(d1, d2), 0.05)).sum(axis=0)
+
+
+_COARSE = np.radians(np.arange(0.0, 90.0, 6.0))
+_FINE = np.radians(np.arange(-5.0, 6.0, 1.0))
+
+
+def _best_heading(q: np.ndarray) -> float:
+    """L-shape fitting of (N, 2) ground-plane points: the rectangle's heading in [0, pi/2),
+    searched every 6 degrees, then every degree around the best."""
+    coarse = _COARSE[int(np.argmax(_closeness(q, _COARSE)))]
+    fine = coarse + _FINE
+    return float(np.mod(fine[int(np.argmax(_closeness(q, fine)))], np.pi / 2))
 
 
 def _extend(lo: float, hi: float, target: float) -> tuple[float, float]:

@@ -102,9 +102,13 @@ def object_box(
     basis = up if np.shape(up) == (3, 3) else ground_basis(up)
     q = np.stack([dot3(points, basis[0]), dot3(points, basis[1])], axis=1)
     h = dot3(points, basis[2])
-    # The heading from at most 160 points (evenly picked): the criterion is a sum over points.
-    step = max(1, q.shape[0] // 160)
-    theta = _best_heading(q[::step]) if q.shape[0] >= 3 else 0.0
+    if q.shape[0] < 3 or max(prior.length_m, prior.width_m) < 1.0:
+        # Too few points, or an object too small for its sides to show (people, cones):
+        # face the sensor, so the nearest point is the middle of the front face.
+        mean = q.mean(axis=0)
+        theta = float(np.mod(np.arctan2(mean[1], mean[0]), np.pi / 2))
+    else:  # heading from at most 160 points (evenly picked): the criterion sums over them
+        theta = _best_heading(q[:: max(1, q.shape[0] // 160)])
     axes = np.array([[np.cos(theta), np.sin(theta)], [-np.sin(theta), np.cos(theta)]])
     coords = np.einsum("nk,ak->na", q, axes)
     spans = [_robust_span(coords[:, i], quantile) for i in range(2)]

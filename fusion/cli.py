@@ -214,7 +214,14 @@ def run_bench_kitti(args) -> int:
         print(f"  skipped frame {bad['frame']}: {bad['reason']}")
     if "detection" in summary:
         det = summary["detection"]
-        print(f"detection: recall {det['recall']}, precision {det['precision']} (IoU 0.5)")
+
+        def fmt(v):
+            return "-" if v is None else f"{v:.3f}"
+
+        print(
+            f"detection: recall {fmt(det['recall'])}, precision {fmt(det['precision'])} "
+            f"(IoU 0.5; tp {det['tp']}, fp {det['fp']}, fn {det['fn']})"
+        )
     print("LiDAR:")
     print(format_table(summary, "lidar"))
     if "camera" in summary:

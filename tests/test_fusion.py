@@ -259,3 +259,34 @@ def test_fuse_any_plate_from_files(tmp_path):
         assert abs(a["distance_m"] - b["distance_m"]) < 0.1
     (tmp_path / "extrinsics.yaml").write_text("T_cam_lidar: [[1, 0, 0]]\n")
     assert main(args) == 2
+
+
+def test_fuse_and_bench_with_the_bundled_detector(tmp_path):
+    """Detection + fusion end to end on the bundled frames (bundled model, no ../shared)."""
+    assert (
+        main(
+            [
+                "fuse",
+                "--kitti",
+                str(SAMPLES / "kitti"),
+                "--frame",
+                "000114",
+                "--model",
+                "default",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
+    out = json.loads((tmp_path / "000114.json").read_text())
+    cars = [o for o in out["objects"] if o["label"] == "car" and o["reliable"]]
+    assert len(cars) >= 3
+    # The nearest car of the frame (label: 15.45 m to its nearest surface) is found.
+    assert min(abs(o["distance_m"] - 15.45) for o in cars) < 0.3
+    from lidarcam.detectors import load_detector
+
+    bench = run_kitti_bench(SAMPLES / "kitti", boxes=load_detector("default"), progress=False)
+    det = bench["summary"]["detection"]
+    assert det["tp"] > 0 and 0 < det["recall"] <= 1 and 0 < det["precision"] <= 1
+    assert bench["summary"]["boxes"] == "detector"

@@ -99,9 +99,14 @@ def add_fuse(subparsers) -> None:
 
 def run_fuse(args) -> int:
     from lidarcam.errors import ConfigError
+    from lidarcam.io import write_json
 
     settings = _fusion_settings(args)
     detector = _detector(args)
+    run = {"fusion": settings, "boxes": "labels" if detector is None else "detector"}
+    if detector is not None and hasattr(detector, "describe"):
+        run["detector"] = detector.describe()
+    write_json(args.out / "settings.json", run)  # what it takes to repeat the run
     if args.kitti is not None:
         from lidarcam.datasets.kitti import KittiObject
         from lidarcam.fusion.kitti import fuse_kitti_frame, write_frame_outputs

@@ -107,6 +107,13 @@ class LidarBoardSettings:
             field.
         edge_compensation: end points are moved outward by this fraction of the local
             azimuth step (0.5 = the mean offset of the true edge, see ring_edge_points).
+        beam_divergence_rad: full horizontal beam divergence (radians). A real beam has a
+            footprint: it still returns from the board when only part of its spot hits it,
+            so the last return lies up to half a footprint *outside* the edge; end points are
+            moved inward by half the footprint (divergence x in-plane length per radian of
+            azimuth / 2). 0 = ideal thin rays (as the simulator draws them); a VLP-16's
+            datasheet gives 3.0 mrad, about its 10 Hz azimuth step (3.5 mrad), so the two
+            corrections nearly cancel there.
         rectangle_loss_scale_m: soft-L1 scale of the rectangle fit residuals.
         inside_margin_m: how far outside the fitted rectangle a point may lie when points
             are re-selected for the final fit.
@@ -143,6 +150,7 @@ class LidarBoardSettings:
     min_points: int = 30
     ring_gap_deg: float = 0.3
     edge_compensation: float = 0.5
+    beam_divergence_rad: float = 0.0
     rectangle_loss_scale_m: float = 0.01
     inside_margin_m: float = 0.04
     max_refined_candidates: int = 6
@@ -186,6 +194,11 @@ class LidarBoardSettings:
         if not 0 <= self.edge_compensation <= 1:
             raise ConfigError(
                 f"lidar board: edge_compensation must be in [0, 1], got {self.edge_compensation}"
+            )
+        if not 0 <= self.beam_divergence_rad < 0.05:
+            raise ConfigError(
+                "lidar board: beam_divergence_rad must be in [0, 0.05) rad, got "
+                f"{self.beam_divergence_rad}"
             )
         if np.linalg.norm(self.up_lidar) < 1e-9:
             raise ConfigError("lidar board: up_lidar must be a non-zero vector")
@@ -394,6 +407,7 @@ def ring_edge_points(
     azimuth: np.ndarray,
     rings: np.ndarray,
     compensation: float = 0.5,
+    beam_divergence_rad: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Left and right end points of each ring's run of points on the board (2-D).
 
@@ -402,13 +416,17 @@ def ring_edge_points(
     sample, which missed it, i.e. uniformly within one azimuth step beyond the end point.
     Each end point is therefore moved outward, along the ring's direction in the plane, by
     ``compensation`` (0.5 = the mean offset) times the ring's mean in-plane point spacing;
-    the remaining error is uniform in +/- half a step (std step / sqrt(12)).
+    the remaining error is uniform in +/- half a step (std step / sqrt(12)). With a beam
+    footprint (``beam_divergence_rad`` > 0) the last return lies up to half a footprint
+    outside the edge instead; each end point is also moved inward by
+    ``beam_divergence_rad / 2`` times the ring's in-plane length per radian of azimuth.
 
     Args:
         points_q: (K, 2) float64 in-plane coordinates (metres).
         azimuth: (K,) float64 azimuth (radians, unwrapped around the board).
         rings: (K,) int ring labels.
         compensation: fraction of the azimuth step to move each end point outward.
+        beam_divergence_rad: full horizontal beam divergence (radians); 0 = thin rays.
 
     Returns:
         ``(edges_q (E, 2), edge_index (E,) index into points_q of each raw end point,
@@ -432,7 +450,11 @@ def ring_edge_points(
         return np.zeros((0, 2)), np.zeros(0, np.int64), float("nan")
     direction = direction / length[:, None]
     # Mean in-plane spacing of the ring's samples (run length / gaps): the azimuth step.
-    shift = (compensation * length / (count - 1))[:, None] * direction
+    shift_m = compensation * length / (count - 1)
+    if beam_divergence_rad > 0:  # half the beam footprint, in-plane along the ring
+        span_rad = np.abs(azimuth[order[last]] - azimuth[order[first]])
+        shift_m = shift_m - 0.5 * beam_divergence_rad * length / np.maximum(span_rad, 1e-9)
+    shift = shift_m[:, None] * direction
     edges = np.empty((2 * len(first), 2))
     edges[0::2] = q_first - shift
     edges[1::2] = q_last + shift
@@ -534,7 +556,9 @@ def _evaluate(
     rings = _rings_of(pts, None if ring_field is None else ring_field[index], settings.ring_gap_deg)
     az = azimuth_rad(pts)
     az = np.angle(np.exp(1j * (az - np.angle(np.exp(1j * az).mean()))))  # unwrap around board
-    edges_q, _, spacing = ring_edge_points(q, az, rings, settings.edge_compensation)
+    edges_q, _, spacing = ring_edge_points(
+        q, az, rings, settings.edge_compensation, settings.beam_divergence_rad
+    )
     counts = np.bincount(rings - rings.min()) if len(rings) else np.zeros(0)
     n_rings = int((counts >= 2).sum())
     w, h = board.board_size_m

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from lidarcam.calibration.capture_errors import capture_error, mean_errors
+from lidarcam.calibration.lidar_board import LidarBoardSettings
 from lidarcam.calibration.pipeline import CalibrationSettings, calibrate
 from lidarcam.clouds import read_cloud
 from lidarcam.geometry import (
@@ -53,6 +54,11 @@ BOARD = {
     "board_size_m": [0.61, 0.85],
     "pattern_offset_m": [0.002, 0.0],
 }
+# VLP-16 datasheet: horizontal beam divergence 3.0 mrad. The ring end points on the board are
+# then not inside its edges (thin-ray model) but about on them: the footprint growth nearly
+# cancels the half azimuth step (3.5 mrad at 10 Hz). Measured: the LiDAR board extent drops
+# from 0.632 x 0.867 m (median) to 0.625 x 0.862 m (true 0.61 x 0.85).
+VLP16_BEAM_DIVERGENCE_RAD = 3.0e-3
 
 
 def quickstart_transforms(path: Path) -> list[np.ndarray]:
@@ -90,6 +96,7 @@ def main() -> int:
         export_ros=True,
         figures=not args.no_figures,
         overlays=not args.no_figures,
+        lidar=LidarBoardSettings(beam_divergence_rad=VLP16_BEAM_DIVERGENCE_RAD),
     )
     settings = replace(settings, solver=replace(settings.solver, joint=not args.no_joint))
     t_wall, t_cpu = time.perf_counter(), time.process_time()

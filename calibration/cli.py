@@ -45,6 +45,14 @@ def add_calibrate(subparsers) -> None:
     )
     p.add_argument("--min-captures", type=int, default=3, help="usable captures required")
     p.add_argument(
+        "--beam-divergence",
+        type=float,
+        default=0.0,
+        metavar="RAD",
+        help="LiDAR beam divergence (rad) from the data sheet, e.g. 0.003 for a VLP-16: ring "
+        "end points on the board are moved in by half the beam footprint (0 = thin rays)",
+    )
+    p.add_argument(
         "--no-joint",
         action="store_true",
         help="skip the joint refinement of the board poses with the extrinsic "
@@ -99,6 +107,11 @@ def run_calibrate(args) -> int:
         joint=not args.no_joint,
     )
     settings = replace(settings, solver=solver)
+    if args.beam_divergence:
+        from .lidar_board import LidarBoardSettings
+
+        lidar = settings.lidar if settings.lidar is not None else LidarBoardSettings()
+        settings = replace(settings, lidar=replace(lidar, beam_divergence_rad=args.beam_divergence))
     result = calibrate(images, clouds, camera, board, args.out, settings)
     rep = result.report
     mean = rep["mean"]

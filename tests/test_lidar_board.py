@@ -464,3 +464,21 @@ def test_real_vlp16_sweep_matches_the_original_tool():
         theirs = {tuple(p) for p in np.round(target, 4)}
         assert len(ours & theirs) / len(theirs) > 0.95
         assert len(ours & theirs) / len(ours) > 0.95
+
+
+def test_beam_footprint_moves_ring_ends_inward():
+    """A ring across a board 2.5 m away, 0.2 deg azimuth step: thin rays move each end out by
+    half a step (4.36 mm); a 3 mrad beam moves it back in by half its footprint (3.75 mm)."""
+    from lidarcam.calibration.lidar_board import ring_edge_points
+
+    step = np.radians(0.2)
+    azimuth = np.arange(-0.1, 0.1, step)
+    points_q = np.stack([2.5 * np.tan(azimuth), np.zeros_like(azimuth)], axis=1)
+    rings = np.zeros(azimuth.size, dtype=int)
+    thin, _, _ = ring_edge_points(points_q, azimuth, rings, 0.5, 0.0)
+    wide, _, _ = ring_edge_points(points_q, azimuth, rings, 0.5, 3.0e-3)
+    ends = points_q[[0, -1], 0]
+    out_thin = np.abs(np.sort(thin[:, 0])) - np.abs(np.sort(ends))
+    out_wide = np.abs(np.sort(wide[:, 0])) - np.abs(np.sort(ends))
+    np.testing.assert_allclose(out_thin, 4.365e-3, atol=2e-4)
+    np.testing.assert_allclose(out_thin - out_wide, 3.75e-3, atol=2e-4)

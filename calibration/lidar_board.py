@@ -240,10 +240,7 @@ def rectangle_sdf(q: np.ndarray, centre: np.ndarray, theta: float, half: np.ndar
     The rectangle has centre (2,), half sizes ``half`` (2,) along its own axes, and its
     first axis at angle ``theta`` (radians) from the 2-D x axis.
     """
-    c, s = np.cos(theta), np.sin(theta)
-    d = q - centre
-    x = d[:, 0] * c + d[:, 1] * s
-    y = -d[:, 0] * s + d[:, 1] * c
+    x, y = _rotate(q - centre, theta).T
     ax = np.abs(x) - half[0]
     ay = np.abs(y) - half[1]
     outside = np.hypot(np.maximum(ax, 0.0), np.maximum(ay, 0.0))
@@ -257,9 +254,7 @@ def _sdf_jacobian(q, centre, theta, half, outside_only: bool) -> np.ndarray:
     With outside_only, the derivatives of max(sdf, 0) (zero for points inside).
     """
     c, s = np.cos(theta), np.sin(theta)
-    d = q - centre
-    x = d[:, 0] * c + d[:, 1] * s
-    y = -d[:, 0] * s + d[:, 1] * c
+    x, y = _rotate(q - centre, theta).T
     ax = np.abs(x) - half[0]
     ay = np.abs(y) - half[1]
     ox, oy = np.maximum(ax, 0.0), np.maximum(ay, 0.0)

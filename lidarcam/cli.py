@@ -65,13 +65,14 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
+    name = " ".join(filter(None, (args.command, getattr(args, "bench_command", None))))
     try:
         return int(args.func(args) or 0)
     except LidarcamError as exc:
-        print(f"lidarcam {args.command}: error: {exc}", file=sys.stderr)
+        print(f"lidarcam {name}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"lidarcam {args.command}: interrupted", file=sys.stderr)
+        print(f"lidarcam {name}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from lidarcam.camera import CameraModel
 from lidarcam.clouds import read_cloud
 from lidarcam.errors import DataError
-from lidarcam.geometry import invert_transform, make_transform
+from lidarcam.geometry import make_transform
 from lidarcam.io import read_image
 from lidarcam.projection import camera_from_projection_matrix
 
@@ -298,7 +298,3 @@ def load_raw_drive(base_dir: str | os.PathLike, date: str, drive: str, frames=No
     if not drive_dir.is_dir():
         raise DataError(f"{drive_dir}: KITTI raw drive folder not found")
     return pykitti.raw(str(base_dir), date, drive, frames=frames)
-
-
-def invert(T: np.ndarray) -> np.ndarray:  # re-exported convenience for users of this module
-    return invert_transform(T)

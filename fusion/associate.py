@@ -148,8 +148,12 @@ def fuse_boxes(
     pts = as_points(points_lidar, "points_lidar")[:, :3]
     if settings.method not in ("cluster", "shrink"):
         raise DataError(f"fusion method must be 'cluster' or 'shrink', got {settings.method!r}")
-    T_ref_lidar = T_cam_lidar if T_ref_lidar is None else T_ref_lidar
     T_cam_lidar = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
+    T_ref_lidar = (
+        T_cam_lidar
+        if T_ref_lidar is None
+        else check_transform(T_ref_lidar, "T_ref_lidar", tol=1e-4)
+    )
     proj = _project_valid(pts, T_cam_lidar, camera, 0.1)
     fov_lidar = pts[proj.index]
     plane = fit_ground_plane(fov_lidar, settings.ground) if settings.remove_ground else None
@@ -167,9 +171,7 @@ def fuse_boxes(
     basis = ground_basis(up_ref)
     order_u = np.argsort(uv[:, 0], kind="stable")
     u_sorted = uv[order_u, 0]
-    fx = float(camera.K[1, 1])
-
-    # Rays of a box's left and right sides, in the reference frame, for the completion.
+    fy = float(camera.K[1, 1])
     T_ref_cam = T_ref_lidar @ np.linalg.inv(T_cam_lidar)
 
     parsed = [_box_tuple(b) for b in boxes]
@@ -201,7 +203,8 @@ def fuse_boxes(
             & (v <= box[3] - shrink * h)
         )
 
-    selections: list[tuple[np.ndarray, float, float]] = []
+    # Per box: (indices into P, depth-cue weight, score, log depth ratio[, shared note]).
+    selections: list[tuple] = []
     if settings.method == "shrink":
         for box, _, _ in parsed:
             idx = candidates(box, 0.0)
@@ -223,10 +226,9 @@ def fuse_boxes(
             _frustum(idx, b, P, uv, labels, inside, settings)
             for idx, (b, _, _) in zip(cand, parsed, strict=True)
         ]
-        selections = _assign(frusta, parsed, fx, settings, P.shape[0])
+        selections = _assign(frusta, parsed, fy, settings, P.shape[0])
 
     objects = []
-    settled: list[int] = []
     nearest_order = np.argsort([_median_depth(P, s[0]) for s in selections], kind="stable")
     rank = np.empty(len(parsed), dtype=np.int64)
     rank[nearest_order] = np.arange(len(parsed))
@@ -256,7 +258,6 @@ def fuse_boxes(
             reasons.append(f"{overlap:.0%} of the box covered by nearer objects")
         if n and depth_weight < 0.05:
             reasons.append("LiDAR depth disagrees with the box size")
-        settled.append(k)
         objects.append(
             ObjectEstimate(
                 box,

@@ -201,15 +201,15 @@ def run_kitti_bench(
 
 def _bench_frame(dataset, frame, boxes, settings, camera_range):
     fused = fuse_kitti_frame(dataset, frame, boxes, settings.fusion)
-    labels = dataset.labels(frame)
-    calib = dataset.calib(frame)
+    labels = fused.labels if fused.labels is not None else dataset.labels(frame)
+    calib = fused.calib
+    real = [lab for lab in labels if not lab.is_dontcare]
+    pairs = list(enumerate(real))
     pts_ref = transform_points(calib.T_cam0rect_velo, fused.points_velo)
     objects = fused.result.objects
     counts: dict = {}
     if isinstance(boxes, str):  # label boxes: object k is label k (DontCare skipped)
-        real = [lab for lab in labels if not lab.is_dontcare]
         matched = dict(enumerate(objects))
-        pairs = list(enumerate(real))
     else:
         from lidarcam.detectors.evaluate import match_to_labels
 
@@ -221,8 +221,6 @@ def _bench_frame(dataset, frame, boxes, settings, camera_range):
             max_occlusion=settings.max_occlusion,
         )
         counts = {"tp": match.tp, "fp": match.fp, "fn": match.fn}
-        real = [lab for lab in labels if not lab.is_dontcare]
-        pairs = list(enumerate(real))
         det_of_label = [
             j for lab, j in zip(labels, match.label_match, strict=True) if not lab.is_dontcare
         ]  # non-DontCare order, like ``pairs``

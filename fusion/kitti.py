@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lidarcam.datasets.kitti import KittiLabel, KittiObject
+from lidarcam.datasets.kitti import KittiCalib, KittiLabel, KittiObject
 from lidarcam.errors import DataError
 from lidarcam.fusion.associate import FusionResult, FusionSettings, fuse_boxes
 
@@ -40,6 +40,8 @@ class KittiFrameFusion:
     image: np.ndarray
     points_velo: np.ndarray
     result: FusionResult
+    calib: KittiCalib
+    labels: list[KittiLabel] | None = None  # read when the labels were the boxes
 
     def to_json(self) -> dict:
         return {
@@ -70,10 +72,12 @@ def fuse_kitti_frame(
     calib = dataset.calib(frame)
     image = dataset.image(frame, 2)
     points = dataset.velodyne(frame)
+    labels = None
     if isinstance(boxes, str):
         if boxes != "labels":
             raise DataError(f"boxes must be 'labels', a detector or a list, got {boxes!r}")
-        box_list = label_boxes(dataset.labels(frame))
+        labels = dataset.labels(frame)
+        box_list = label_boxes(labels)
     elif callable(boxes):
         box_list = list(boxes(image))
     else:
@@ -82,7 +86,7 @@ def fuse_kitti_frame(
     result = fuse_boxes(
         points, box_list, camera, calib.T_cam_velo(2), calib.T_cam0rect_velo, settings
     )
-    return KittiFrameFusion(frame, image, points, result)
+    return KittiFrameFusion(frame, image, points, result, calib, labels)
 
 
 def write_frame_outputs(fused: KittiFrameFusion, out_dir: str | Path) -> tuple[Path, Path]:

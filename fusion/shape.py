@@ -78,7 +78,7 @@ def _robust_span(values: np.ndarray, quantile: float) -> tuple[float, float]:
 def object_box(
     points: np.ndarray,
     prior: ClassPrior,
-    up: np.ndarray,
+    basis: np.ndarray,
     ground_offset: float | None,
     quantile: float = 0.02,
     side_rays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
@@ -88,8 +88,8 @@ def object_box(
     Args:
         points: the object's points in the reference frame (origin at the sensor).
         prior: typical size of the object's class.
-        up: (3,) up direction in the reference frame, or its :func:`ground_basis`.
-        ground_offset: ``g`` such that the ground is where ``p @ up == g`` (None: unknown).
+        basis: (3, 3) :func:`ground_basis` of the reference frame's up direction.
+        ground_offset: ``g`` such that the ground is where ``p @ basis[2] == g`` (None: unknown).
         quantile: the visible extents are taken between these quantiles of the points, so
             that a stray return does not stretch the box.
         side_rays: (origin, left ray, right ray) of the 2-D box's sides in the reference
@@ -99,7 +99,6 @@ def object_box(
         (centre (3,), range from the origin to the nearest point of the box): the same
         definitions as the KITTI ground truth (box centre, nearest point of the 3-D box).
     """
-    basis = up if np.shape(up) == (3, 3) else ground_basis(up)
     q = np.stack([dot3(points, basis[0]), dot3(points, basis[1])], axis=1)
     h = dot3(points, basis[2])
     if q.shape[0] < 3 or max(prior.length_m, prior.width_m) < 1.0:

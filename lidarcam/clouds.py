@@ -238,10 +238,7 @@ def _pcd_ascii(path: Path, body: bytes, columns, n_points: int):
         table = np.array(text[: n_points * n_cols], dtype=np.float64).reshape(n_points, n_cols)
     except ValueError as exc:
         raise DataError(f"{path}: non-numeric value in ascii PCD body ({exc})") from exc
-    return [
-        table[:, i].astype(dt) if dt.kind != "f" else table[:, i].astype(dt)
-        for i, (_, dt) in enumerate(columns)
-    ]
+    return [table[:, i].astype(dt) for i, (_, dt) in enumerate(columns)]
 
 
 def _pcd_compressed(path: Path, body: bytes, columns, n_points: int):
@@ -251,13 +248,16 @@ def _pcd_compressed(path: Path, body: bytes, columns, n_points: int):
     data = lzf_decompress(body[8 : 8 + compressed_size], raw_size)
     if len(data) != raw_size:
         raise DataError(f"{path}: LZF data decompressed to {len(data)} bytes, expected {raw_size}")
+    need = sum(dt.itemsize for _, dt in columns) * n_points
+    if need > len(data):
+        raise DataError(
+            f"{path}: binary_compressed PCD holds {len(data)} bytes, the header promises {need}"
+        )
     arrays, pos = [], 0
     for _, dt in columns:  # column-major: all values of one field, then the next
         n_bytes = dt.itemsize * n_points
         arrays.append(np.frombuffer(data[pos : pos + n_bytes], dtype=dt).copy())
         pos += n_bytes
-    if pos > len(data):
-        raise DataError(f"{path}: binary_compressed PCD holds fewer points than the header says")
     return arrays
 
 

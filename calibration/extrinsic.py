@@ -138,6 +138,9 @@ class ExtrinsicResult:
         warnings: texts for the report (pose diversity, rejections, ...).
         sigmas: the residual sigmas of the final fit, per term.
         T_initial: the closed-form estimate.
+        ring_corrections_m, ring_std_m: {ring: metres added to its ranges} and their std,
+            when the LiDAR's per-ring range corrections were estimated (see
+            :mod:`.ring_corrections`); the extrinsic holds for the corrected clouds.
     """
 
     T_cam_lidar: np.ndarray
@@ -151,6 +154,8 @@ class ExtrinsicResult:
     n_residuals: int = 0
     reduced_chi2: float = float("nan")
     loo_transforms: object = None  # joint fit: callable -> leave-one-out T per used capture
+    ring_corrections_m: dict[int, float] | None = None  # set by the pipeline's ring stage
+    ring_std_m: dict[int, float] | None = None
 
     @property
     def std_rad_m(self) -> np.ndarray:
@@ -244,6 +249,13 @@ class _Problem:
     capture_of: dict[str, np.ndarray]  # per term: capture index of every residual row block
 
 
+def _subsample(n: int, at_most: int) -> np.ndarray:
+    """Indices of ``at_most`` evenly spread rows of ``n`` (all of them when fewer)."""
+    if n <= at_most:
+        return np.arange(n)
+    return np.linspace(0, n - 1, at_most).astype(int)
+
+
 def _build(captures, T0, board: Board, camera: CameraModel, s: SolverSettings) -> _Problem:
     pts, pn, pd, pcap = [], [], [], []
     edge, eR, et, ecap = [], [], [], []
@@ -253,8 +265,7 @@ def _build(captures, T0, board: Board, camera: CameraModel, s: SolverSettings) -
         p = np.asarray(li.points, dtype=np.float64).reshape(-1, 3)
         if p.shape[0] == 0:  # features only (no points): centre and corners as plane points
             p = np.vstack([li.center_lidar, li.corners_lidar])
-        if p.shape[0] > s.max_points_per_capture:
-            p = p[np.linspace(0, p.shape[0] - 1, s.max_points_per_capture).astype(int)]
+        p = p[_subsample(p.shape[0], s.max_points_per_capture)]
         pts.append(p)
         pn.append(np.tile(im.normal_cam, (p.shape[0], 1)))
         pd.append(np.full(p.shape[0], im.plane_offset_m))
@@ -589,6 +600,63 @@ class _Joint:
     ccap: np.ndarray
     half: np.ndarray
     centre: np.ndarray
+    # per-ring range corrections (optional): ring column of every point / edge point (-1:
+    # none), unit rays, and per capture the share of its points on each ring (corners move
+    # with the capture's mean correction)
+    ring_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    pring: np.ndarray | None = None
+    pu: np.ndarray | None = None
+    ering: np.ndarray | None = None
+    eu: np.ndarray | None = None
+    cap_ring_share: np.ndarray | None = None  # (n, R)
+    corner_u: np.ndarray | None = None  # (C, 3)
+    ring_prior_m: float = 0.03
+    ring_mean_sigma_m: float | None = None  # prior on the mean correction (None: free)
+
+    @property
+    def n_ring(self) -> int:
+        return int(self.ring_ids.size)
+
+    @property
+    def n_ring_rows(self) -> int:
+        return self.n_ring + (self.n_ring > 0 and self.ring_mean_sigma_m is not None)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+
+
+def _joint_rings(J: _Joint, captures, rings, s: SolverSettings, prior_m: float) -> None:
+    """Fill the per-ring fields of ``J`` from ``rings``: per capture (ring id of every LiDAR
+    board point (K,), ring id of every edge point (E,)), global ring ids (e.g. the cloud's
+    ``ring`` field)."""
+    point_rings = [
+        np.asarray(r[0]).astype(int)[_subsample(len(c.lidar.points), s.max_points_per_capture)]
+        if len(c.lidar.points)
+        else np.full(5, -1)
+        for c, r in zip(captures, rings)
+    ]
+    edge_rings = [np.asarray(r[1]).astype(int) for r in rings]
+    ids = np.unique(np.concatenate(point_rings + edge_rings))
+    ids = ids[ids >= 0]
+    col = {int(r): k for k, r in enumerate(ids)}
+
+    def cols(a):
+        return np.array([col.get(int(v), -1) for v in a], dtype=int)
+
+    J.ring_ids = ids
+    J.pring = cols(np.concatenate(point_rings))
+    J.ering = cols(np.concatenate(edge_rings)) if J.edge.shape[0] else np.zeros(0, int)
+    J.pu, J.eu = _unit(J.pts), _unit(J.edge)
+    share = np.zeros((len(captures), ids.size))
+    for k, pr in enumerate(point_rings):
+        c = cols(pr)
+        c = c[c >= 0]
+        if c.size:
+            share[k] = np.bincount(c, minlength=ids.size) / c.size
+    J.cap_ring_share = share
+    J.corner_u = _unit(J.corners_l)
+    J.ring_prior_m = prior_m
 
 
 def _joint_build(captures, T0, board: Board, s: SolverSettings) -> _Joint:
@@ -620,10 +688,26 @@ def _joint_build(captures, T0, board: Board, s: SolverSettings) -> _Joint:
     )
 
 
+def _corrected(J: _Joint, corr: np.ndarray):
+    """Board points, edge points and corners with the per-ring range corrections ``corr``
+    (R,) added along their rays."""
+    if corr.size == 0:
+        return J.pts, J.edge, J.corners_l
+    c = np.r_[corr, 0.0]  # column -1: no correction
+    pts = J.pts + c[J.pring][:, None] * J.pu
+    edge = J.edge + c[J.ering][:, None] * J.eu if J.edge.shape[0] else J.edge
+    corners = J.corners_l
+    if corners.shape[0]:
+        corners = corners + (J.cap_ring_share @ corr)[J.ccap][:, None] * J.corner_u
+    return pts, edge, corners
+
+
 def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
     n = J.Rb0.shape[0]
     R, t = _pose(x[:6], J.T0)
-    xb = x[6:].reshape(n, 6)
+    xb = x[6 : 6 + 6 * n].reshape(n, 6)
+    corr = x[6 + 6 * n :]
+    pts, edge, corners_l = _corrected(J, corr)
     Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
     tb = J.tb0 + xb[:, 3:]
     out = {}
@@ -639,20 +723,157 @@ def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
 
     # plane term: only the board-frame z is needed: n_i . (R p + t - tb_i), n_i = Rb_i[:, 2]
     normals = Rb[:, :, 2]
-    pc = J.pts @ R.T + t
+    pc = pts @ R.T + t
     out["plane"] = (
         np.einsum("pj,pj->p", pc, normals[J.pcap]) - np.einsum("nj,nj->n", normals, tb)[J.pcap]
     )
-    if J.edge.shape[0]:
-        q = to_board(J.edge, J.ecap)
+    if edge.shape[0]:
+        q = to_board(edge, J.ecap)
         d = np.abs(q[:, :2] - J.centre) - J.half
         out["edge"] = np.linalg.norm(np.clip(d, 0, None), axis=1) + np.minimum(d.max(axis=1), 0)
-    if J.corners_l.shape[0]:
-        out["corner"] = (to_board(J.corners_l, J.ccap) - J.corners_b).ravel()
+    if corners_l.shape[0]:
+        out["corner"] = (to_board(corners_l, J.ccap) - J.corners_b).ravel()
+    if corr.size:
+        out["ring"] = corr  # the prior: corrections of a few cm at most (sigma ring_prior_m)
+        if J.ring_mean_sigma_m is not None:  # whitened: mean / ring_mean_sigma_m
+            out["ring"] = np.r_[corr, corr.mean() * J.ring_prior_m / J.ring_mean_sigma_m]
     return out
 
 
-JOINT_TERMS = ("image", "plane", "edge", "corner")
+JOINT_TERMS = ("image", "plane", "edge", "corner", "ring")
+
+
+def _left_jacobian(phi: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) left Jacobian of SO(3) at rotation vectors ``phi`` (..., 3):
+    d exp(phi) = [J_l(phi) d phi]x exp(phi)."""
+    phi = np.asarray(phi, dtype=np.float64)
+    th = np.linalg.norm(phi, axis=-1)[..., None, None]
+    K = np.zeros(phi.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
+    small = th < 1e-8
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5, (1 - np.cos(ths)) / ths**2)
+    b = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths**3)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
+    """Sparse Jacobian of the whitened joint residuals (rows as :func:`_joint_raw` and
+    ``JOINT_TERMS``): analytic for the LiDAR terms, central differences (all boards at once:
+    a board's image rows depend on its own pose only) for the image term."""
+    from scipy.sparse import csr_matrix
+
+    n = J.Rb0.shape[0]
+    nb = 6 + 6 * n
+    R, t = _pose(x[:6], J.T0)
+    xb = x[6:nb].reshape(n, 6)
+    corr = x[nb:]
+    pts, edge, corners_l = _corrected(J, corr)
+    Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
+    tb = J.tb0 + xb[:, 3:]
+    Jl = _left_jacobian(x[:3])
+    Jlb = _left_jacobian(xb[:, :3])
+    rows, cols, vals = [], [], []
+    row0 = 0
+
+    # image term: rows of board i depend on its 6 pose parameters only
+    nc = J.inner.shape[0]
+    h = 1e-6
+    blocks = np.empty((n, nc, 2, 6))
+    for j in range(6):
+        d = np.zeros(6)
+        d[j] = h
+        res = []
+        for sgn in (1.0, -1.0):
+            xbj = xb + sgn * d
+            Rbj = Rotation.from_rotvec(xbj[:, :3]).as_matrix() @ J.Rb0
+            Xc = np.einsum("nij,kj->nki", Rbj, J.inner) + (J.tb0 + xbj[:, 3:])[:, None, :]
+            uv, _ = camera.project(Xc.reshape(-1, 3))
+            res.append(np.where(np.isfinite(uv), uv, 0.0).reshape(n, nc, 2))
+        blocks[..., j] = (res[0] - res[1]) / (2 * h)
+    r_img = np.arange(2 * nc * n).reshape(n, nc, 2)
+    rows.append(np.repeat(r_img[..., None], 6, axis=-1).ravel())
+    cols.append(
+        np.broadcast_to(
+            6 + 6 * np.arange(n)[:, None, None, None] + np.arange(6), blocks.shape
+        ).ravel()
+    )
+    vals.append(blocks.ravel() / sig["image"])
+    row0 += 2 * nc * n
+
+    def lidar_rows(p, cap, G, ray, ring_col, ring_share, sigma):
+        """Rows d f / d params for residuals f = G . q (q: the point in board ``cap``'s frame,
+        G = Rb g in the camera frame with g = df/dq): extrinsic, board, ring columns."""
+        nonlocal row0
+        a = p @ R.T
+        v = a + t - tb[cap]
+        d_rot = np.einsum("pi,pij->pj", np.cross(a, G), np.broadcast_to(Jl, (len(p), 3, 3)))
+        d_brot = np.einsum("pi,pij->pj", np.cross(G, v), Jlb[cap])
+        block = np.hstack([d_rot, G, d_brot, -G]) / sigma  # (m, 12)
+        r = row0 + np.arange(len(p))
+        rows.append(np.repeat(r, 12))
+        c_board = 6 + 6 * cap[:, None] + np.arange(6)
+        cols.append(np.hstack([np.broadcast_to(np.arange(6), (len(p), 6)), c_board]).ravel())
+        vals.append(block.ravel())
+        if J.n_ring and ray is not None:
+            dc = np.einsum("pi,pi->p", G, ray @ R.T) / sigma
+            if ring_col is not None:
+                ok = ring_col >= 0
+                rows.append(r[ok])
+                cols.append(nb + ring_col[ok])
+                vals.append(dc[ok])
+            else:  # corners: the capture's mean correction
+                share = ring_share[cap]  # (m, R)
+                ii, kk = np.nonzero(share)
+                rows.append(r[ii])
+                cols.append(nb + kk)
+                vals.append(dc[ii] * share[ii, kk])
+        row0 += len(p)
+
+    lidar_rows(pts, J.pcap, Rb[J.pcap, :, 2], J.pu, J.pring, None, sig["plane"])
+    if edge.shape[0]:
+        q = np.einsum("pji,pj->pi", Rb[J.ecap], edge @ R.T + t - tb[J.ecap])
+        s = np.sign(q[:, :2] - J.centre)
+        d = np.abs(q[:, :2] - J.centre) - J.half
+        o = np.clip(d, 0, None)
+        on = np.linalg.norm(o, axis=1)
+        g = np.zeros((len(q), 3))
+        out = on > 0
+        g[out, :2] = o[out] / on[out, None] * s[out]
+        k = np.argmax(d, axis=1)
+        inn = np.flatnonzero(~out)
+        g[inn, k[inn]] = s[inn, k[inn]]
+        G = np.einsum("pij,pj->pi", Rb[J.ecap], g)
+        lidar_rows(edge, J.ecap, G, J.eu, J.ering, None, sig["edge"])
+    if corners_l.shape[0]:
+        m = corners_l.shape[0]
+        p3 = np.repeat(corners_l, 3, axis=0)
+        cap3 = np.repeat(J.ccap, 3)
+        G = Rb[cap3, :, np.tile(np.arange(3), m)]  # row k of q - corner_b: g = e_k
+        lidar_rows(
+            p3,
+            cap3,
+            G,
+            np.repeat(J.corner_u, 3, axis=0) if J.n_ring else None,
+            None,
+            J.cap_ring_share,
+            sig["corner"],
+        )
+    if J.n_ring:
+        rows.append(row0 + np.arange(J.n_ring))
+        cols.append(nb + np.arange(J.n_ring))
+        vals.append(np.full(J.n_ring, 1.0 / sig["ring"]))
+        row0 += J.n_ring
+        if J.ring_mean_sigma_m is not None:
+            rows.append(np.full(J.n_ring, row0))
+            cols.append(nb + np.arange(J.n_ring))
+            vals.append(np.full(J.n_ring, 1.0 / (J.n_ring * J.ring_mean_sigma_m)))
+            row0 += 1
+    return csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(row0, nb + J.n_ring),
+    )
 
 
 def _joint_rows(J: _Joint) -> tuple[np.ndarray, np.ndarray]:
@@ -667,20 +888,59 @@ def _joint_rows(J: _Joint) -> tuple[np.ndarray, np.ndarray]:
     if J.corners_l.shape[0]:
         caps.append(np.repeat(J.ccap, 3))
         dep.append(np.ones(3 * J.ccap.size, bool))
+    if J.n_ring:
+        caps.append(np.full(J.n_ring_rows, -1))
+        dep.append(np.zeros(J.n_ring_rows, bool))
     return np.concatenate(caps), np.concatenate(dep)
 
 
-def _joint_sparsity(J: _Joint):
-    from scipy.sparse import lil_matrix
+def _robust_lm(fun, jac, x0, loss: str, f_scale: float, max_iter: int = 60, tol: float = 1e-10):
+    """Levenberg-Marquardt on iteratively re-weighted residuals (robust ``loss`` at
+    ``f_scale``, scipy's definitions): minimises 0.5 f_scale^2 sum rho((r / f_scale)^2).
 
-    caps, dep = _joint_rows(J)
-    n = J.Rb0.shape[0]
-    A = lil_matrix((caps.size, 6 + 6 * n), dtype=int)
-    rows = np.arange(caps.size)
-    for j in range(6):
-        A[rows[dep], j] = 1
-        A[rows, 6 + 6 * caps + j] = 1
-    return A.tocsr()
+    Made for the joint problem: a sparse Jacobian with a few hundred columns, whose normal
+    matrix is small and solved directly (scipy's sparse 'trf' takes inexact steps and
+    converges slowly along weakly determined directions such as a common range offset).
+
+    Returns:
+        (x, residuals at x, the loss-weighted Jacobian (sparse) at x, cost at x).
+    """
+    from scipy.sparse import diags
+
+    def cost_of(r):
+        return 0.5 * f_scale**2 * float(_loss_rho((r / f_scale) ** 2, loss).sum())
+
+    x = np.asarray(x0, dtype=np.float64).copy()
+    r = fun(x)
+    cost = cost_of(r)
+    lam = 1e-4
+    for _ in range(max_iter):
+        w = np.sqrt(_loss_weights((r / f_scale) ** 2, loss))
+        Jw = diags(w) @ jac(x)
+        H = (Jw.T @ Jw).toarray()
+        g = Jw.T @ (r * w)
+        d = np.maximum(np.diag(H), 1e-12)
+        improved = False
+        for _ in range(10):
+            try:
+                dx = -np.linalg.solve(H + lam * np.diag(d), g)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            r_new = fun(x + dx)
+            cost_new = cost_of(r_new)
+            if cost_new <= cost:
+                improved = True
+                break
+            lam *= 10
+        if not improved:
+            break
+        x, r, drop, cost = x + dx, r_new, cost - cost_new, cost_new
+        lam = max(lam / 10, 1e-9)
+        if drop <= tol * max(cost, 1e-300) or np.abs(dx).max() < 1e-12:
+            break
+    w = np.sqrt(_loss_weights((r / f_scale) ** 2, loss))
+    return x, r, (diags(w) @ jac(x)).tocsr(), cost
 
 
 def refine_joint(
@@ -690,6 +950,9 @@ def refine_joint(
     board: Board,
     settings: SolverSettings | None = None,
     sigmas: dict | None = None,
+    rings: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
+    ring_prior_m: float = 0.03,
+    ring_mean_sigma_m: float | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Joint refinement of ``T_cam_lidar`` and every board pose ``T_cam_board``.
 
@@ -702,16 +965,29 @@ def refine_joint(
     from the residuals (1.4826 MAD). The covariance is the extrinsic's 6x6 block of
     ``(J^T J)^-1 s^2`` (board poses marginalised).
 
+    With ``rings`` (per capture: the ring id of every LiDAR board point and of every edge
+    point), one range correction per ring is estimated as well: every point, edge point and
+    (by the capture's mean) corner moves along its ray by its ring's correction. This is the
+    per-laser range offset of multi-beam LiDARs (a few cm each on a VLP-16), which tilts and
+    bends the board planes; a Gaussian prior of ``ring_prior_m`` keeps rings seen by few
+    boards near 0.
+
     Returns:
         (T_cam_lidar (4, 4), info) with ``covariance``, ``sigmas``, ``reduced_chi2``,
-        ``n_residuals``, ``T_cam_board`` (n, 4, 4) refined board poses and ``loo``: a
+        ``n_residuals``, ``T_cam_board`` (n, 4, 4) refined board poses, ``loo``: a
         function giving the leave-one-out extrinsics (Gauss-Newton steps, see
-        :func:`leave_one_out_transforms`).
+        :func:`leave_one_out_transforms`), and with ``rings``, ``ring_corrections_m``
+        {ring id: metres to add to that ring's ranges} and ``ring_std_m`` {ring id: std}.
     """
     s = settings or SolverSettings()
     T0 = check_transform(T_init, "T_init", tol=1e-4)
     J = _joint_build(captures, T0, board, s)
     n = len(captures)
+    if rings is not None:
+        if len(rings) != n:
+            raise ConfigError(f"refine_joint: {len(rings)} ring arrays for {n} captures")
+        _joint_rings(J, captures, rings, s, ring_prior_m)
+        J.ring_mean_sigma_m = ring_mean_sigma_m
     rms = np.array([c.image.reprojection_rms_px for c in captures], dtype=np.float64)
     rms = rms[np.isfinite(rms)]
     sig = {
@@ -719,28 +995,21 @@ def refine_joint(
         "plane": (sigmas or {}).get("plane", s.point_sigma_m),
         "edge": (sigmas or {}).get("edge", s.edge_sigma_m),
         "corner": (sigmas or {}).get("corner", s.corner_sigma_m),
+        "ring": ring_prior_m,
     }
-    sparsity = _joint_sparsity(J)
 
     def whiten(raw, sg):
         return np.concatenate([raw[k] / sg[k] for k in JOINT_TERMS if k in raw])
 
-    x = np.zeros(6 + 6 * n)
-    res = None
+    x = np.zeros(6 + 6 * n + J.n_ring)
     for _ in range(2):  # solve, re-estimate the sigmas, solve again
-        res = least_squares(
+        x, f, Jw, cost = _robust_lm(
             lambda v, sg=sig: whiten(_joint_raw(v, J, camera), sg),
+            lambda v, sg=sig: _joint_jac(v, J, camera, sg),
             x,
-            jac_sparsity=sparsity,
-            loss=s.loss,
-            f_scale=s.f_scale,
-            method="trf",
-            x_scale="jac",
-            max_nfev=40,
-            xtol=1e-8,
-            ftol=1e-8,
+            s.loss,
+            s.f_scale,
         )
-        x = res.x
         raw = _joint_raw(x, J, camera)
         floors = {
             "image": 0.02,
@@ -751,23 +1020,22 @@ def refine_joint(
         sig = {
             k: (
                 max(1.4826 * float(np.median(np.abs(raw[k]))), floors[k])
-                if k in raw and raw[k].size >= 6
+                if k in raw and k in floors and raw[k].size >= 6
                 else sig[k]
             )
             for k in sig
         }
     R, t = _pose(x[:6], T0)
     T = make_transform(R, t)
-    Jw = res.jac.toarray() if hasattr(res.jac, "toarray") else np.asarray(res.jac)
-    f = res.fun
     m, p = f.size, x.size
-    chi2 = float(2 * res.cost / max(m - p, 1))
-    H = Jw.T @ Jw
+    chi2 = float(2 * cost / max(m - p, 1))
+    H = (Jw.T @ Jw).toarray()
     try:
-        cov = np.linalg.inv(H)[:6, :6] * chi2
+        H_inv = np.linalg.inv(H) * chi2
     except np.linalg.LinAlgError:
-        cov = np.full((6, 6), np.inf)
-    xb = x[6:].reshape(n, 6)
+        H_inv = np.full((p, p), np.inf)
+    cov = H_inv[:6, :6]
+    xb = x[6 : 6 + 6 * n].reshape(n, 6)
     Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
     T_boards = np.stack([make_transform(Rb[i], J.tb0[i] + xb[i, 3:]) for i in range(n)])
     w = np.sqrt(_loss_weights((f / s.f_scale) ** 2, s.loss))
@@ -781,7 +1049,7 @@ def refine_joint(
             rows = caps == k
             keep = np.ones(p, bool)
             keep[6 + 6 * k : 12 + 6 * k] = False
-            Jk = Jw[rows][:, keep]
+            Jk = Jw[rows].toarray()[:, keep]
             Hk = H[np.ix_(keep, keep)] - Jk.T @ Jk
             gk = g[keep] - Jk.T @ rw[rows]
             try:
@@ -793,7 +1061,7 @@ def refine_joint(
             out.append(make_transform(Rk, tk))
         return out
 
-    return T, {
+    info = {
         "covariance": cov,
         "sigmas": sig,
         "reduced_chi2": chi2,
@@ -801,6 +1069,11 @@ def refine_joint(
         "T_cam_board": T_boards,
         "loo": loo,
     }
+    if J.n_ring:
+        std = np.sqrt(np.clip(np.diag(H_inv)[6 + 6 * n :], 0, None))
+        info["ring_corrections_m"] = {int(r): float(v) for r, v in zip(J.ring_ids, x[6 + 6 * n :])}
+        info["ring_std_m"] = {int(r): float(v) for r, v in zip(J.ring_ids, std)}
+    return T, info
 
 
 # --------------------------------------------------------------------------- full solve

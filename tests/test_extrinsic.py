@@ -248,3 +248,77 @@ def test_joint_refinement_exact_and_corrects_biased_pnp():
         < 0.5 * transform_difference(fixed.T_cam_lidar, T_TRUE)[0]
     )
     assert res.covariance.shape == (6, 6) and np.isfinite(joint.covariance).all()
+
+
+# --------------------------------------------------------------------------- ring corrections
+def ring_ids(cap, n_rings=8):
+    """Ring of every board point and edge point of a :func:`make_capture` capture."""
+    n_grid = len(cap.lidar.points) - 2 * n_rings
+    per_ring = n_grid // n_rings
+    return np.r_[np.arange(n_grid) // per_ring, np.arange(2 * n_rings) // 2], (
+        np.arange(2 * n_rings) // 2
+    )
+
+
+def biased(cap, bias):
+    """The capture with each ring's ranges off by ``bias[ring]`` (corners by the mean)."""
+    pr, er = ring_ids(cap)
+    li = cap.lidar
+
+    def move(p, b):
+        return p + b[:, None] * p / np.linalg.norm(p, axis=1, keepdims=True)
+
+    lidar = LidarBoard(
+        move(li.points, bias[pr]),
+        li.normal_lidar,
+        li.center_lidar,
+        move(li.corners_lidar, np.full(4, bias[pr].mean())),
+        move(li.edge_points, bias[er]),
+        li.n_rings,
+        li.fit_rms_m,
+    )
+    return CaptureFeatures(cap.id, cap.image, lidar)
+
+
+def test_joint_jacobian_matches_finite_differences():
+    from lidarcam.calibration import extrinsic as ex
+
+    caps = make_captures(4, seed=3, noise_m=0.003)
+    s = SolverSettings()
+    J = ex._joint_build(caps, T_TRUE, BOARD, s)
+    ex._joint_rings(J, caps, [ring_ids(c) for c in caps], s, 0.03)
+    J.ring_mean_sigma_m = 0.01
+    sig = {"image": 0.2, "plane": 0.01, "edge": 0.02, "corner": 0.03, "ring": 0.03}
+    x = np.random.default_rng(0).normal(0, 0.01, 6 + 6 * len(caps) + J.n_ring)
+
+    def fun(v):
+        raw = ex._joint_raw(v, J, CAMERA)
+        return np.concatenate([raw[k] / sig[k] for k in ex.JOINT_TERMS if k in raw])
+
+    analytic = ex._joint_jac(x, J, CAMERA, sig).toarray()
+    numeric = np.empty_like(analytic)
+    for j in range(x.size):
+        d = np.zeros_like(x)
+        d[j] = 1e-6
+        numeric[:, j] = (fun(x + d) - fun(x - d)) / 2e-6
+    assert analytic.shape == (fun(x).size, x.size)
+    assert np.abs(analytic - numeric).max() < 1e-4 * np.abs(numeric).max()
+
+
+def test_joint_refinement_recovers_ring_range_offsets():
+    from lidarcam.calibration.extrinsic import refine_joint
+
+    rng = np.random.default_rng(11)
+    bias = rng.normal(0, 0.02, 8)  # a VLP-16's per-laser offsets are of this size
+    caps = [biased(c, bias) for c in make_captures(12, seed=11)]
+    start = make_transform(rotation_from_rpy(0.004, -0.003, 0.002) @ T_TRUE[:3, :3], T_TRUE[:3, 3])
+    start[:3, 3] += [0.01, -0.01, 0.01]
+    rings = [ring_ids(c) for c in caps]
+    plain, _ = refine_joint(caps, start, CAMERA, BOARD)
+    T, info = refine_joint(caps, start, CAMERA, BOARD, rings=rings)
+    corr = np.array([info["ring_corrections_m"][k] for k in range(8)])
+    assert np.abs(corr + bias).max() < 1e-3  # measured 1e-6
+    dt, dr = transform_difference(T, T_TRUE)
+    assert dt < 1e-3 and dr < 0.01
+    assert dt < 0.2 * transform_difference(plain, T_TRUE)[0]
+    assert all(0 < v < 0.01 for v in info["ring_std_m"].values())

@@ -53,6 +53,16 @@ def add_calibrate(subparsers) -> None:
         "end points on the board are moved in by half the beam footprint (0 = thin rays)",
     )
     p.add_argument(
+        "--jobs", type=int, default=0, help="processes for the image side (0: CPU count, max 4)"
+    )
+    p.add_argument(
+        "--ring-corrections",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="estimate one range correction per LiDAR ring with the extrinsic (needs a 'ring' "
+        "field in the clouds); auto: with >= 10 captures",
+    )
+    p.add_argument(
         "--no-joint",
         action="store_true",
         help="skip the joint refinement of the board poses with the extrinsic "
@@ -99,6 +109,8 @@ def run_calibrate(args) -> int:
         overlays=not args.no_overlays,
         export_kitti="kitti" in exports,
         export_ros="ros" in exports,
+        ring_corrections=args.ring_corrections,
+        jobs=args.jobs,
     )
     solver = replace(
         settings.solver,
@@ -135,6 +147,15 @@ def run_calibrate(args) -> int:
         "std: rotation [" + ", ".join(f"{v:.3f}" for v in std["rotation_deg"]) + "] deg, "
         "translation [" + ", ".join(f"{v * 100:.2f}" for v in std["translation_m"]) + "] cm"
     )
+    rings = rep.get("lidar_ring_corrections")
+    if rings:
+        print(
+            f"LiDAR ring range corrections ({len(rings['ring'])} rings, in extrinsics.yaml): "
+            + ", ".join(
+                f"{k}: {v * 1000:+.0f}" for k, v in zip(rings["ring"], rings["correction_m"])
+            )
+            + " mm"
+        )
     for w in rep["warnings"]:
         print(f"warning: {w}")
     print(f"wrote {args.out / 'extrinsics.yaml'} and {args.out / 'report.json'}")

@@ -53,6 +53,14 @@ class CalibrationSettings:
             ``guide_margin_m`` around where the image puts it (whole sweep as fallback).
         board_size_tolerance_m: warn when the LiDAR's median board size differs from
             ``board.yaml`` by more than this (either side).
+        ring_corrections: ``"auto"`` (default), ``"on"`` or ``"off"``: estimate one range
+            correction per LiDAR ring with the extrinsic (:mod:`.ring_corrections`);
+            ``auto``: when the clouds have a ``ring`` field and at least
+            ``ring_min_captures`` captures have features.
+        ring_iterations: estimate / correct / re-detect passes; ring_prior_m: the Gaussian
+            prior (sigma, m) that keeps rings seen by few boards near 0; ring_mean_sigma_m:
+            a prior (sigma, m) on the mean correction (None: the data decide).
+        jobs: worker processes for the image side (0: the CPU count, at most 4).
     """
 
     solver: SolverSettings = field(default_factory=SolverSettings)
@@ -68,6 +76,18 @@ class CalibrationSettings:
     guide_lidar: bool = True
     guide_after: int = 4
     guide_margin_m: float = 0.4
+    ring_corrections: str = "auto"
+    ring_min_captures: int = 10
+    ring_iterations: int = 2
+    ring_prior_m: float = 0.03
+    ring_mean_sigma_m: float | None = None
+    jobs: int = 0
+
+    def __post_init__(self):
+        if self.ring_corrections not in ("auto", "on", "off"):
+            raise ConfigError(
+                f"ring_corrections must be auto, on or off, got {self.ring_corrections!r}"
+            )
 
     def to_dict(self) -> dict:
         out = {k: v for k, v in self.__dict__.items() if k not in ("solver", "image", "lidar")}
@@ -184,14 +204,24 @@ def process_arrays(
 ) -> CaptureOutcome:
     """Image side then LiDAR side of one in-memory capture (image (H, W, 3) uint8 BGR,
     cloud a PointCloud in the LiDAR frame) -> CaptureOutcome (features or reason)."""
-    from .image_board import detect_image_board
-
     t0 = time.perf_counter()
     out = CaptureOutcome(capture_id, image_path, cloud_path, cloud=cloud)
-    source = str(image_path or capture_id)
+    out.image_board, out.reason = image_side(
+        image_bgr, camera, board, settings, str(image_path or capture_id)
+    )
+    if out.reason is None:
+        lidar_side(out, board, settings, T_lidar_cam_guess)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def image_side(image_bgr, camera: CameraModel, board: Board, settings, source: str):
+    """The board in one image: ``(ImageBoard, None)`` or ``(None, reason)``."""
+    from .image_board import detect_image_board
+
     try:
         camera.check_image(image_bgr, source)
-        out.image_board = _call(
+        found = _call(
             detect_image_board,
             image_bgr,
             camera,
@@ -199,14 +229,63 @@ def process_arrays(
             source=source,
             **({"settings": settings.image} if settings.image is not None else {}),
         )
+        return found, None
     except (DataError, ConfigError) as exc:
-        out.reason = f"image: {exc}"
+        return None, f"image: {exc}"
     except CaptureRejected as exc:
-        out.reason = f"image: {exc.reason}"
-    if out.reason is None:
-        lidar_side(out, board, settings, T_lidar_cam_guess)
-    out.seconds = time.perf_counter() - t0
+        return None, f"image: {exc.reason}"
+
+
+def _image_file_side(pair, camera, board, settings):
+    """:func:`image_side` of a capture's image file -> (ImageBoard | None, reason | None,
+    seconds); a worker-process task (everything in and out pickles)."""
+    from lidarcam.io import read_image
+
+    t0 = time.perf_counter()
+    try:
+        image = read_image(pair.image_path)
+    except DataError as exc:
+        return None, f"image: {exc}", time.perf_counter() - t0
+    found, reason = image_side(image, camera, board, settings, str(pair.image_path))
+    return found, reason, time.perf_counter() - t0
+
+
+def image_sides(pairs, camera, board, settings) -> dict[str, tuple]:
+    """The image side of every paired capture, in ``settings.jobs`` worker processes
+    (the chessboard search is most of a capture's time and the images are independent).
+    Returns {capture id: (ImageBoard | None, reason | None, seconds)}."""
+    todo = [p for p in pairs if not p.reason]
+    jobs = settings.jobs or min(os.cpu_count() or 1, 4)
+    jobs = max(1, min(jobs, len(todo)))
+    out: dict[str, tuple] = {}
+    if jobs == 1:
+        for k, p in enumerate(todo, 1):
+            out[p.id] = _image_file_side(p, camera, board, settings)
+            _log_image(k, len(todo), p.id, out[p.id])
+        return out
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(_image_file_side, p, camera, board, settings): p.id for p in todo}
+        for k, fut in enumerate(as_completed(futures), 1):
+            out[futures[fut]] = fut.result()
+            _log_image(k, len(todo), futures[fut], out[futures[fut]])
     return out
+
+
+def _log_image(k: int, n: int, capture_id: str, result: tuple) -> None:
+    found, reason, seconds = result
+    if reason:
+        log.info("[%d/%d] %s: image: skipped: %s", k, n, capture_id, reason.removeprefix("image: "))
+    else:
+        log.info(
+            "[%d/%d] %s: image board ok (PnP rms %.2f px) in %.2f s",
+            k,
+            n,
+            capture_id,
+            found.reprojection_rms_px,
+            seconds,
+        )
 
 
 def process_capture(
@@ -215,35 +294,48 @@ def process_capture(
     board: Board,
     settings: CalibrationSettings,
     T_lidar_cam_guess: np.ndarray | None = None,
+    image_result: tuple | None = None,
 ) -> CaptureOutcome:
-    """Read one paired capture's files and run :func:`process_arrays` on them."""
+    """Read one paired capture's files and run :func:`process_arrays` on them; with
+    ``image_result`` (from :func:`image_sides`), only the cloud is read and searched."""
     from lidarcam.clouds import read_cloud
     from lidarcam.io import read_image
 
     out = CaptureOutcome(pair.id, pair.image_path, pair.cloud_path, reason=pair.reason)
     if pair.reason:
         return out
-    try:
-        image = read_image(pair.image_path)
-    except DataError as exc:
-        out.reason = f"image: {exc}"
-        return out
+    if image_result is not None:
+        out.image_board, out.reason, out.seconds = image_result
+        if out.reason:
+            return out
+    else:
+        try:
+            image = read_image(pair.image_path)
+        except DataError as exc:
+            out.reason = f"image: {exc}"
+            return out
     try:
         cloud = read_cloud(pair.cloud_path, nonfinite="drop")
     except DataError as exc:
         out.reason = f"cloud: {exc}"
         return out
-    return process_arrays(
-        pair.id,
-        image,
-        cloud,
-        camera,
-        board,
-        settings,
-        T_lidar_cam_guess,
-        pair.image_path,
-        pair.cloud_path,
-    )
+    if image_result is None:
+        return process_arrays(
+            pair.id,
+            image,
+            cloud,
+            camera,
+            board,
+            settings,
+            T_lidar_cam_guess,
+            pair.image_path,
+            pair.cloud_path,
+        )
+    t0 = time.perf_counter()
+    out.cloud = cloud
+    lidar_side(out, board, settings, T_lidar_cam_guess)
+    out.seconds += time.perf_counter() - t0
+    return out
 
 
 def _log_outcome(k: int, n: int, o: CaptureOutcome) -> None:
@@ -432,11 +524,49 @@ def solve_outcomes(
                 + (f"; failed: {failed}" if failed else "")
             ) from exc
 
+    quick, changed = None, 0
     if settings.guide_lidar:  # a quick first solve to guide the second LiDAR pass
-        result, good = solve(replace(settings.solver, joint=False))
-        changed = second_pass(outcomes, result.T_cam_lidar, board, settings)
+        quick, good = solve(replace(settings.solver, joint=False))
+        changed = second_pass(outcomes, quick.T_cam_lidar, board, settings)
         log.info("second LiDAR pass guided by the first solution: %d boards changed", changed)
-    return solve(settings.solver)
+    if not _ring_stage_wanted(outcomes, settings):
+        return solve(settings.solver)
+    from . import ring_corrections
+
+    if quick is None or changed:  # a fixed-plane fit on the boards as they are now
+        quick, good = solve(replace(settings.solver, joint=False))
+    corrections, std, _ = ring_corrections.estimate(
+        outcomes,
+        {good[i].id for i in quick.used},
+        quick.T_cam_lidar,
+        camera,
+        board,
+        settings,
+        quick.sigmas,
+        lambda T: second_pass(outcomes, T, board, settings),
+    )
+    result, good = solve(settings.solver)
+    return replace(result, ring_corrections_m=corrections, ring_std_m=std), good
+
+
+def _ring_stage_wanted(outcomes, settings: CalibrationSettings) -> bool:
+    if settings.ring_corrections == "off":
+        return False
+    from .ring_corrections import has_rings
+
+    n = sum(o.features is not None for o in outcomes)
+    if not has_rings(outcomes):
+        if settings.ring_corrections == "on":
+            log.warning("ring corrections: the clouds have no 'ring' field; not estimated")
+        return False
+    if settings.ring_corrections == "auto" and n < settings.ring_min_captures:
+        log.info(
+            "ring corrections: %d captures with features (< %d); not estimated",
+            n,
+            settings.ring_min_captures,
+        )
+        return False
+    return True
 
 
 def calibrate(
@@ -476,8 +606,12 @@ def calibrate(
     pairs = pair_captures(images, clouds)
     n_paired = sum(p.paired for p in pairs)
     log.info("%d captures paired (%d files unpaired)", n_paired, len(pairs) - n_paired)
+    images_done = image_sides(pairs, camera, board, settings)
     outcomes = extract_all(
-        [lambda g, p=pair: process_capture(p, camera, board, settings, g) for pair in pairs],
+        [
+            lambda g, p=pair: process_capture(p, camera, board, settings, g, images_done.get(p.id))
+            for pair in pairs
+        ],
         camera,
         board,
         settings,
@@ -551,6 +685,9 @@ def calibrate(
         "reduced_chi2": result.reduced_chi2,
         "reasons": dict(Counter(r["reason"].split(":")[0] for r in rows if r["reason"])),
         "warnings": warnings,
+        "lidar_ring_corrections": rep.ring_corrections_document(
+            result.ring_corrections_m, result.ring_std_m
+        ),
     }
     outputs: list[Path] = []
     if out_dir is not None:
@@ -570,6 +707,7 @@ def calibrate(
             settings.to_dict(),
             settings.export_kitti,
             settings.export_ros,
+            report["lidar_ring_corrections"],
         )
         t0 = time.perf_counter()
         if settings.figures:

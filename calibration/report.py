@@ -47,13 +47,39 @@ log = logging.getLogger(__name__)
 ERROR_KEYS = ("translation_error_m", "rotation_error_deg", "reprojection_error_px")
 
 
+RING_CONVENTION = (
+    "corrected range = range + correction of the point's ring (metres, along its ray); "
+    "T_cam_lidar was fitted to the corrected clouds"
+)
+
+
+def ring_corrections_document(corrections: dict | None, std: dict | None) -> dict | None:
+    """The per-ring range corrections as written to ``report.json`` / ``extrinsics.yaml``."""
+    if not corrections:
+        return None
+    std = std or {}
+    rings = sorted(int(k) for k in corrections)
+    return {
+        "convention": RING_CONVENTION,
+        "ring": rings,
+        "correction_m": [float(corrections[k]) for k in rings],
+        "std_m": [float(std.get(k, float("nan"))) for k in rings],
+    }
+
+
 def extrinsics_document(
-    T_cam_lidar: np.ndarray, covariance: np.ndarray, inputs: dict, settings: dict | None = None
+    T_cam_lidar: np.ndarray,
+    covariance: np.ndarray,
+    inputs: dict,
+    settings: dict | None = None,
+    ring_corrections: dict | None = None,
 ) -> dict:
-    """The ``extrinsics.yaml`` mapping (DESIGN.md): T, xyz + quaternion + rpy, covariance."""
+    """The ``extrinsics.yaml`` mapping (DESIGN.md): T, xyz + quaternion + rpy, covariance,
+    and the LiDAR's per-ring range corrections when they were estimated
+    (:func:`ring_corrections_document`)."""
     R, t = T_cam_lidar[:3, :3], T_cam_lidar[:3, 3]
     std = np.sqrt(np.clip(np.diag(covariance), 0, None))
-    return {
+    doc = {
         "T_cam_lidar": T_cam_lidar.tolist(),
         "xyz_m": t.tolist(),
         "quat_xyzw": quat_xyzw_from_rotation(R).tolist(),
@@ -67,6 +93,9 @@ def extrinsics_document(
         "settings": settings or {},
         "tool": f"lidarcam {__version__}",
     }
+    if ring_corrections:
+        doc["lidar_ring_corrections"] = ring_corrections
+    return doc
 
 
 def kitti_velo_to_cam_text(T_cam_lidar: np.ndarray, calib_time: str = "lidarcam") -> str:
@@ -108,15 +137,13 @@ def write_extrinsics(
     settings: dict | None = None,
     export_kitti: bool = False,
     export_ros: bool = False,
+    ring_corrections: dict | None = None,
 ) -> list[Path]:
     """Write ``extrinsics.yaml`` and, on request, ``calib_velo_to_cam.txt`` and
     ``static_transform_publisher.txt``. Returns the paths written."""
     out = Path(out)
-    paths = [
-        write_yaml(
-            out / "extrinsics.yaml", extrinsics_document(T_cam_lidar, covariance, inputs, settings)
-        )
-    ]
+    doc = extrinsics_document(T_cam_lidar, covariance, inputs, settings, ring_corrections)
+    paths = [write_yaml(out / "extrinsics.yaml", doc)]
     if export_kitti:
         paths.append(
             write_text_atomic(out / "calib_velo_to_cam.txt", kitti_velo_to_cam_text(T_cam_lidar))

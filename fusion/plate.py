@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
 from lidarcam.camera import CameraModel
-from lidarcam.clouds import read_cloud
+from lidarcam.clouds import correct_ring_ranges, read_cloud
 from lidarcam.errors import ConfigError
 from lidarcam.fusion.associate import FusionSettings, fuse_boxes
-from lidarcam.io import read_extrinsics, read_image
+from lidarcam.io import read_extrinsics, read_image, read_ring_corrections
+
+log = logging.getLogger(__name__)
 
 
 def read_box_file(path: str | os.PathLike):
@@ -27,7 +30,8 @@ def read_box_file(path: str | os.PathLike):
 
 def load_plate_frame(image_path, cloud_path, camera_path, extrinsics_path):
     """(image, cloud, camera, T_cam_lidar) of one capture of a sensor plate, checked: every
-    file given, the image size matching the intrinsics."""
+    file given, the image size matching the intrinsics. The cloud gets the per-ring range
+    corrections the calibration wrote into ``extrinsics.yaml``, if any."""
     for name, value in (
         ("--image", image_path),
         ("--cloud", cloud_path),
@@ -43,7 +47,18 @@ def load_plate_frame(image_path, cloud_path, camera_path, extrinsics_path):
     camera = CameraModel.from_file(camera_path)
     camera.check_image(image, str(image_path))
     cloud = read_cloud(cloud_path, nonfinite="drop")
-    return image, cloud, camera, read_extrinsics(extrinsics_path)
+    T_cam_lidar = read_extrinsics(extrinsics_path)
+    rings = read_ring_corrections(extrinsics_path)
+    if rings:  # the calibration's per-ring range corrections belong to its extrinsic
+        if "ring" in cloud.fields:
+            cloud = correct_ring_ranges(cloud, rings)
+        else:
+            log.warning(
+                "%s: %s has LiDAR ring corrections but the cloud has no ring field: not applied",
+                cloud_path,
+                extrinsics_path,
+            )
+    return image, cloud, camera, T_cam_lidar
 
 
 def fuse_files(

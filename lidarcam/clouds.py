@@ -48,6 +48,24 @@ class PointCloud:
         return np.hstack(cols)
 
 
+def correct_ring_ranges(cloud: PointCloud, corrections: dict[int, float]) -> PointCloud:
+    """A copy of ``cloud`` with each ring's ranges corrected: ``range + corrections[ring]``
+    along each point's ray (``ring`` field needed; rings without a correction are left as
+    they are). The calibration estimates them (``extrinsics.yaml``,
+    ``lidar_ring_corrections``; see :func:`lidarcam.io.read_ring_corrections`)."""
+    if "ring" not in cloud.fields:
+        raise DataError(f"{cloud.source or 'cloud'}: no ring field: ring corrections need one")
+    ring = np.asarray(cloud.fields["ring"]).astype(np.int64)
+    table = np.zeros(max(int(ring.max(initial=0)), max(corrections, default=0)) + 1)
+    for k, v in corrections.items():
+        if k >= 0:
+            table[k] = v
+    xyz = np.asarray(cloud.xyz, dtype=np.float64)
+    r = np.linalg.norm(xyz, axis=1)
+    scale = np.where(r > 0, (r + table[ring]) / np.maximum(r, 1e-12), 1.0)
+    return PointCloud(xyz * scale[:, None], cloud.fields, cloud.source)
+
+
 def read_cloud(
     path: str | os.PathLike,
     nonfinite: str = "error",

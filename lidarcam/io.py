@@ -157,6 +157,30 @@ def save_figure(fig: Any, path: PathLike, dpi: int = 110) -> Path:
     return path
 
 
+def read_ring_corrections(path: PathLike) -> dict[int, float] | None:
+    """The LiDAR's per-ring range corrections from ``extrinsics.yaml``
+    (``lidar_ring_corrections``: ``ring`` and ``correction_m`` lists, written by ``lidarcam
+    calibrate``), as {ring: metres to add to its ranges}; None when the file has none (or is
+    a KITTI text file)."""
+    path = Path(path)
+    if path.suffix == ".txt" or not path.is_file():
+        return None
+    data = read_yaml(path)
+    doc = data.get("lidar_ring_corrections") if isinstance(data, dict) else None
+    if not doc:
+        return None
+    try:
+        rings = [int(r) for r in doc["ring"]]
+        values = [float(v) for v in doc["correction_m"]]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise DataError(
+            f"{path}: lidar_ring_corrections needs 'ring' and 'correction_m' lists"
+        ) from exc
+    if len(rings) != len(values):
+        raise DataError(f"{path}: lidar_ring_corrections: {len(rings)} rings, {len(values)} values")
+    return dict(zip(rings, values))
+
+
 def read_extrinsics(path: PathLike) -> np.ndarray:
     """``T_cam_lidar`` (4, 4) from ``extrinsics.yaml`` (key ``T_cam_lidar``) or from a KITTI
     ``calib_velo_to_cam.txt`` (``R:`` and ``T:`` lines)."""

@@ -230,7 +230,8 @@ def main() -> int:
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     log.setLevel(logging.INFO)
-    settings = CalibrationSettings()
+    # the simulated LiDARs have no per-laser range offsets here: no ring-correction stage
+    settings = CalibrationSettings(ring_corrections="off")
     fisheye_noises = tuple(float(v) for v in args.fisheye_noises.split(",") if v)
     pinhole_noises = tuple(float(v) for v in args.noises.split(",") if v)
     beam_list = [int(v) for v in args.beams.split(",") if v]

@@ -224,6 +224,67 @@ def test_calibrate_board_size_disagreement_is_reported(sim_folder, tmp_path):
     assert "board size" in text or "board's size" in text
 
 
+def test_ring_corrections_apply_and_board_rings():
+    from lidarcam.calibration.features import LidarBoard
+    from lidarcam.calibration.ring_corrections import board_rings
+    from lidarcam.clouds import PointCloud, correct_ring_ranges
+
+    xyz = np.array([[2.0, 0, 0], [0, 3.0, 0], [1.0, 1.0, 1.0], [0, 0, 0]])
+    cloud = PointCloud(xyz, {"ring": np.array([0, 1, 2, 1], np.uint16)})
+    out = correct_ring_ranges(cloud, {0: 0.1, 1: -0.2})
+    assert np.allclose(out.xyz[:2], [[2.1, 0, 0], [0, 2.8, 0]])
+    assert np.allclose(out.xyz[2:], xyz[2:])  # ring 2 has no correction; the origin stays
+    assert out.fields is cloud.fields and np.allclose(cloud.xyz, xyz)  # the input is kept
+    board = LidarBoard(
+        xyz[:3], np.array([1.0, 0, 0]), xyz[0], np.zeros((4, 3)),
+        np.array([[0.1, 3.0, 0], [2.0, 0.05, 0]]), 3, 0.0,
+        indices=np.array([0, 1, 2]),
+    )  # fmt: skip
+    rings, edge_rings = board_rings(cloud, board)
+    assert rings.tolist() == [0, 1, 2] and edge_rings.tolist() == [1, 0]
+
+
+def test_calibrate_estimates_ring_range_offsets(tmp_path):
+    """Simulated VLP-16 with per-laser range offsets (sigma 2 cm): the corrections recover
+    them and the calibration gets more consistent and nearer the truth."""
+    from lidarcam.datasets.simulator import SimSettings, read_ground_truth, simulate_captures
+
+    folder = tmp_path / "caps"
+    sim = SimSettings(
+        n_poses=14, seed=5, range_noise_m=0.01, distance_m=(1.5, 3.5), beam_range_bias_sigma_m=0.02
+    )
+    simulate_captures(sim, folder, progress=False)
+    gt = read_ground_truth(folder)
+    bias = np.array(gt["lidar"]["range_bias_m"])
+    results = {}
+    for mode in ("off", "on"):
+        settings = CalibrationSettings(
+            overlays=False, figures=False, leave_one_out=False, ring_corrections=mode
+        )
+        results[mode] = calibrate(
+            folder / "images",
+            folder / "clouds",
+            folder / "camera.yaml",
+            folder / "board.yaml",
+            tmp_path / mode,
+            settings,
+        )
+    assert results["off"].extrinsic.ring_corrections_m is None
+    corr = results["on"].extrinsic.ring_corrections_m
+    rings = sorted(corr)
+    err = np.array([corr[k] for k in rings]) + bias[rings]
+    assert len(rings) >= 8 and np.sqrt(np.mean(err**2)) < 0.008
+    off, on = (results[m].report["mean"] for m in ("off", "on"))
+    assert on["rotation_error_deg"] < off["rotation_error_deg"]
+    assert on["reprojection_error_px"] < off["reprojection_error_px"]
+    dt, dr = transform_difference(results["on"].T_cam_lidar, gt["T_cam_lidar"])
+    dt0, dr0 = transform_difference(results["off"].T_cam_lidar, gt["T_cam_lidar"])
+    assert dt < 0.01 and dr < 0.2 and dt + 0.01 * dr < dt0 + 0.01 * dr0
+    doc = read_yaml(tmp_path / "on" / "extrinsics.yaml")["lidar_ring_corrections"]
+    assert "corrected range = range + correction" in doc["convention"]
+    assert doc["ring"] == rings and np.allclose(doc["correction_m"], [corr[k] for k in rings])
+
+
 # --------------------------------------------------------------------------- real data
 def test_calibrate_real_vlp16_few_captures(tmp_path):
     data = shared_path("data", "acfr_vlp16_checkerboard")

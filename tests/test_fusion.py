@@ -290,3 +290,32 @@ def test_fuse_and_bench_with_the_bundled_detector(tmp_path):
     det = bench["summary"]["detection"]
     assert det["tp"] > 0 and 0 < det["recall"] <= 1 and 0 < det["precision"] <= 1
     assert bench["summary"]["boxes"] == "detector"
+
+
+def test_plate_frame_applies_the_calibrations_ring_corrections(tmp_path):
+    from lidarcam.clouds import PointCloud, write_pcd
+    from lidarcam.fusion.plate import load_plate_frame
+    from lidarcam.io import write_image, write_yaml
+
+    camera = {
+        "width": 64,
+        "height": 48,
+        "distortion_model": "plumb_bob",
+        "K": [50, 0, 32, 0, 50, 24, 0, 0, 1],
+        "D": [0, 0, 0, 0, 0],
+    }
+    write_yaml(tmp_path / "camera.yaml", camera)
+    write_image(tmp_path / "f.png", np.zeros((48, 64, 3), np.uint8))
+    xyz = np.array([[5.0, 0, 0], [0, 4.0, 0]])
+    write_pcd(tmp_path / "f.pcd", PointCloud(xyz, {"ring": np.array([3, 7], np.uint16)}))
+    ext = {
+        "T_cam_lidar": np.eye(4).tolist(),
+        "lidar_ring_corrections": {"ring": [3, 7], "correction_m": [0.02, -0.01]},
+    }
+    write_yaml(tmp_path / "extrinsics.yaml", ext)
+    files = [tmp_path / n for n in ("f.png", "f.pcd", "camera.yaml", "extrinsics.yaml")]
+    _, cloud, _, T = load_plate_frame(*files)
+    assert np.allclose(cloud.xyz, [[5.02, 0, 0], [0, 3.99, 0]], atol=1e-6)
+    assert np.allclose(T, np.eye(4))
+    write_pcd(tmp_path / "f.pcd", PointCloud(xyz))  # no ring field: left as it is
+    assert np.allclose(load_plate_frame(*files)[1].xyz, xyz)

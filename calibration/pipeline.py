@@ -719,6 +719,12 @@ def calibrate(
             ]
             if boards:
                 outputs.append(rep.plot_coverage(boards, out_dir / "coverage.png"))
+            if report["lidar_ring_corrections"]:
+                outputs.append(
+                    rep.plot_ring_corrections(
+                        report["lidar_ring_corrections"], out_dir / "ring_corrections.png"
+                    )
+                )
         if settings.overlays:
             outputs += _write_overlays(
                 out_dir / "overlays", outcomes, rows, result, camera, settings.overlay_scale

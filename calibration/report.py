@@ -303,3 +303,27 @@ def plot_coverage(boards: Sequence[tuple[str, np.ndarray, bool]], path: str | os
 
 def write_report(path: str | os.PathLike, report: dict) -> Path:
     return write_json(path, report)
+
+
+def plot_ring_corrections(doc: dict, path: str | os.PathLike) -> Path:
+    """The LiDAR's per-ring range corrections with their 1-sigma bars
+    (:func:`ring_corrections_document` mapping)."""
+    from lidarcam.figures import pyplot
+
+    plt = pyplot()
+    rings = np.asarray(doc["ring"])
+    corr = 1000 * np.asarray(doc["correction_m"])
+    std = 1000 * np.asarray(doc["std_m"])
+    fig, ax = plt.subplots(figsize=(max(6, 0.4 * rings.size + 2), 3.5))
+    ax.bar(rings, corr, yerr=std, color="tab:blue", capsize=3)
+    ax.axhline(
+        float(corr.mean()), color="tab:red", ls="--", lw=1, label=f"mean {corr.mean():+.1f} mm"
+    )
+    ax.axhline(0, color="0.3", lw=0.8)
+    ax.set_xticks(rings)
+    ax.set_xlabel("ring")
+    ax.set_ylabel("range correction (mm)")
+    ax.set_title("LiDAR per-ring range corrections (added to each ring's ranges)")
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    return save_figure(fig, path)

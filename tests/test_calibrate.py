@@ -259,7 +259,7 @@ def test_calibrate_estimates_ring_range_offsets(tmp_path):
     results = {}
     for mode in ("off", "on"):
         settings = CalibrationSettings(
-            overlays=False, figures=False, leave_one_out=False, ring_corrections=mode
+            overlays=False, figures=mode == "on", leave_one_out=False, ring_corrections=mode
         )
         results[mode] = calibrate(
             folder / "images",
@@ -283,6 +283,7 @@ def test_calibrate_estimates_ring_range_offsets(tmp_path):
     doc = read_yaml(tmp_path / "on" / "extrinsics.yaml")["lidar_ring_corrections"]
     assert "corrected range = range + correction" in doc["convention"]
     assert doc["ring"] == rings and np.allclose(doc["correction_m"], [corr[k] for k in rings])
+    assert (tmp_path / "on" / "ring_corrections.png").stat().st_size > 1000
 
 
 # --------------------------------------------------------------------------- real data

@@ -5,7 +5,7 @@ cm from ring to ring (within the data sheet's +/- 3 cm). On a board 1 m tall cro
 rings, 1-2 cm between neighbouring rings tilt and bend the board's plane by about a degree
 and move its fitted corners: the extrinsic then fits the planes or the corners, not both.
 The board planes from the images measure these offsets: every ring crosses many boards at
-different ranges and angles. The joint refinement (:func:`extrinsic.refine_joint` with
+different ranges and angles. The joint refinement (:func:`.joint.refine_joint` with
 ``rings``) estimates one correction per ring along with the extrinsic and the board poses;
 the clouds are corrected, the boards re-detected in them (their corners and edges move),
 and the estimate repeated (twice is enough: the second pass changes < 1 mm).
@@ -22,7 +22,7 @@ import numpy as np
 
 from lidarcam.clouds import PointCloud, correct_ring_ranges
 
-from .extrinsic import refine_joint
+from .joint import refine_joint
 
 log = logging.getLogger(__name__)
 

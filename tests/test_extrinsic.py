@@ -281,7 +281,7 @@ def biased(cap, bias):
 
 
 def test_joint_jacobian_matches_finite_differences():
-    from lidarcam.calibration import extrinsic as ex
+    from lidarcam.calibration import joint as ex
 
     caps = make_captures(4, seed=3, noise_m=0.003)
     s = SolverSettings()
@@ -306,7 +306,7 @@ def test_joint_jacobian_matches_finite_differences():
 
 
 def test_joint_refinement_recovers_ring_range_offsets():
-    from lidarcam.calibration.extrinsic import refine_joint
+    from lidarcam.calibration.joint import refine_joint
 
     rng = np.random.default_rng(11)
     bias = rng.normal(0, 0.02, 8)  # a VLP-16's per-laser offsets are of this size

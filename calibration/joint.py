@@ -1,0 +1,529 @@
+"""Joint refinement of the extrinsic with every board pose (and, optionally, one range
+correction per LiDAR ring): the second stage of :func:`extrinsic.solve_extrinsic`.
+
+Unknowns: ``T_cam_lidar`` (a left rotation perturbation and a translation about ``T0``, as in
+:mod:`.extrinsic`), one pose per board (the same about its PnP pose), and per ring a range
+correction. Residuals: the image's inner corners through each board pose (px), the LiDAR
+board points to each board's plane, the ring end points to its edges and the LiDAR
+rectangle corners to its corners (m, in the board's frame), and a prior on the corrections.
+Solved by Levenberg-Marquardt on the robust-weighted problem with an analytic Jacobian for
+the LiDAR terms (:func:`_joint_jac`); the normal matrix is small (6 + 6n + rings) and solved
+directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from lidarcam.camera import CameraModel
+from lidarcam.errors import ConfigError
+from lidarcam.geometry import check_transform, make_transform
+
+from .board import Board
+from .extrinsic import (
+    CaptureFeatures,
+    SolverSettings,
+    _build,
+    _loss_rho,
+    _loss_weights,
+    _pose,
+    _subsample,
+)
+
+
+@dataclass
+class _Joint:
+    """Stacked arrays of the joint problem (extrinsic + every board pose)."""
+
+    T0: np.ndarray
+    Rb0: np.ndarray  # (n, 3, 3) initial R_cam_board per capture (PnP)
+    tb0: np.ndarray  # (n, 3)
+    inner: np.ndarray  # (Nc, 3) inner corners, board frame
+    uv: np.ndarray  # (n * Nc, 2) detected corners
+    pts: np.ndarray  # (P, 3) LiDAR board points
+    pcap: np.ndarray  # (P,)
+    edge: np.ndarray  # (E, 3)
+    ecap: np.ndarray
+    corners_l: np.ndarray  # (C, 3) LiDAR corners, matched to ...
+    corners_b: np.ndarray  # (C, 3) ... the board's outer corners (board frame)
+    ccap: np.ndarray
+    half: np.ndarray
+    centre: np.ndarray
+    # per-ring range corrections (optional): ring column of every point / edge point (-1:
+    # none), unit rays, and per capture the share of its points on each ring (corners move
+    # with the capture's mean correction)
+    ring_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    pring: np.ndarray | None = None
+    pu: np.ndarray | None = None
+    ering: np.ndarray | None = None
+    eu: np.ndarray | None = None
+    cap_ring_share: np.ndarray | None = None  # (n, R)
+    corner_u: np.ndarray | None = None  # (C, 3)
+    ring_prior_m: float = 0.03
+    ring_mean_sigma_m: float | None = None  # prior on the mean correction (None: free)
+
+    @property
+    def n_ring(self) -> int:
+        return int(self.ring_ids.size)
+
+    @property
+    def n_ring_rows(self) -> int:
+        return self.n_ring + (self.n_ring > 0 and self.ring_mean_sigma_m is not None)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+
+
+def _joint_rings(J: _Joint, captures, rings, s: SolverSettings, prior_m: float) -> None:
+    """Fill the per-ring fields of ``J`` from ``rings``: per capture (ring id of every LiDAR
+    board point (K,), ring id of every edge point (E,)), global ring ids (e.g. the cloud's
+    ``ring`` field)."""
+    point_rings = [
+        np.asarray(r[0]).astype(int)[_subsample(len(c.lidar.points), s.max_points_per_capture)]
+        if len(c.lidar.points)
+        else np.full(5, -1)
+        for c, r in zip(captures, rings)
+    ]
+    edge_rings = [np.asarray(r[1]).astype(int) for r in rings]
+    ids = np.unique(np.concatenate(point_rings + edge_rings))
+    ids = ids[ids >= 0]
+    col = {int(r): k for k, r in enumerate(ids)}
+
+    def cols(a):
+        return np.array([col.get(int(v), -1) for v in a], dtype=int)
+
+    J.ring_ids = ids
+    J.pring = cols(np.concatenate(point_rings))
+    J.ering = cols(np.concatenate(edge_rings)) if J.edge.shape[0] else np.zeros(0, int)
+    J.pu, J.eu = _unit(J.pts), _unit(J.edge)
+    share = np.zeros((len(captures), ids.size))
+    for k, pr in enumerate(point_rings):
+        c = cols(pr)
+        c = c[c >= 0]
+        if c.size:
+            share[k] = np.bincount(c, minlength=ids.size) / c.size
+    J.cap_ring_share = share
+    J.corner_u = _unit(J.corners_l)
+    J.ring_prior_m = prior_m
+
+
+def _joint_build(captures, T0, board: Board, s: SolverSettings) -> _Joint:
+    prob = _build(captures, T0, board, None, replace(s, use_pixels=False))
+    outer = board.outer_corner_points()
+    # _build matched the LiDAR corners to corners_cam, which follow outer_corner_points
+    corners_b = [outer for _ in np.unique(prob.capture_of["corner"])]
+    n = len(captures)
+    edge_cap = prob.capture_of["edge"]
+    return (
+        _Joint(
+            T0=T0,
+            Rb0=np.stack([c.image.T_cam_board[:3, :3] for c in captures]),
+            tb0=np.stack([c.image.T_cam_board[:3, 3] for c in captures]),
+            inner=board.inner_corner_points(),
+            uv=np.vstack([np.asarray(c.image.corners_px, dtype=np.float64) for c in captures]),
+            pts=prob.pts,
+            pcap=prob.capture_of["plane"],
+            edge=prob.edge if s.use_edges else np.zeros((0, 3)),
+            ecap=edge_cap if s.use_edges else np.zeros(0, int),
+            corners_l=prob.corners_l if s.use_corners else np.zeros((0, 3)),
+            corners_b=(np.vstack(corners_b) if corners_b and s.use_corners else np.zeros((0, 3))),
+            ccap=prob.capture_of["corner"] if s.use_corners else np.zeros(0, int),
+            half=prob.half,
+            centre=prob.centre,
+        )
+        if n
+        else None
+    )
+
+
+def _corrected(J: _Joint, corr: np.ndarray):
+    """Board points, edge points and corners with the per-ring range corrections ``corr``
+    (R,) added along their rays."""
+    if corr.size == 0:
+        return J.pts, J.edge, J.corners_l
+    c = np.r_[corr, 0.0]  # column -1: no correction
+    pts = J.pts + c[J.pring][:, None] * J.pu
+    edge = J.edge + c[J.ering][:, None] * J.eu if J.edge.shape[0] else J.edge
+    corners = J.corners_l
+    if corners.shape[0]:
+        corners = corners + (J.cap_ring_share @ corr)[J.ccap][:, None] * J.corner_u
+    return pts, edge, corners
+
+
+def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
+    n = J.Rb0.shape[0]
+    R, t = _pose(x[:6], J.T0)
+    xb = x[6 : 6 + 6 * n].reshape(n, 6)
+    corr = x[6 + 6 * n :]
+    pts, edge, corners_l = _corrected(J, corr)
+    Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
+    tb = J.tb0 + xb[:, 3:]
+    out = {}
+    Xc = np.einsum("nij,kj->nki", Rb, J.inner) + tb[:, None, :]
+    uv, _ = camera.project(Xc.reshape(-1, 3))
+    r = uv - J.uv
+    r[~np.isfinite(r)] = 1e3
+    out["image"] = r.ravel()
+
+    def to_board(p, cap):
+        pc = p @ R.T + t - tb[cap]
+        return np.einsum("pji,pj->pi", Rb[cap], pc)
+
+    # plane term: only the board-frame z is needed: n_i . (R p + t - tb_i), n_i = Rb_i[:, 2]
+    normals = Rb[:, :, 2]
+    pc = pts @ R.T + t
+    out["plane"] = (
+        np.einsum("pj,pj->p", pc, normals[J.pcap]) - np.einsum("nj,nj->n", normals, tb)[J.pcap]
+    )
+    if edge.shape[0]:
+        q = to_board(edge, J.ecap)
+        d = np.abs(q[:, :2] - J.centre) - J.half
+        out["edge"] = np.linalg.norm(np.clip(d, 0, None), axis=1) + np.minimum(d.max(axis=1), 0)
+    if corners_l.shape[0]:
+        out["corner"] = (to_board(corners_l, J.ccap) - J.corners_b).ravel()
+    if corr.size:
+        out["ring"] = corr  # the prior: corrections of a few cm at most (sigma ring_prior_m)
+        if J.ring_mean_sigma_m is not None:  # whitened: mean / ring_mean_sigma_m
+            out["ring"] = np.r_[corr, corr.mean() * J.ring_prior_m / J.ring_mean_sigma_m]
+    return out
+
+
+JOINT_TERMS = ("image", "plane", "edge", "corner", "ring")
+
+
+def _left_jacobian(phi: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) left Jacobian of SO(3) at rotation vectors ``phi`` (..., 3):
+    d exp(phi) = [J_l(phi) d phi]x exp(phi)."""
+    phi = np.asarray(phi, dtype=np.float64)
+    th = np.linalg.norm(phi, axis=-1)[..., None, None]
+    K = np.zeros(phi.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
+    small = th < 1e-8
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5, (1 - np.cos(ths)) / ths**2)
+    b = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths**3)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
+    """Sparse Jacobian of the whitened joint residuals (rows as :func:`_joint_raw` and
+    ``JOINT_TERMS``): analytic for the LiDAR terms, central differences (all boards at once:
+    a board's image rows depend on its own pose only) for the image term."""
+    from scipy.sparse import csr_matrix
+
+    n = J.Rb0.shape[0]
+    nb = 6 + 6 * n
+    R, t = _pose(x[:6], J.T0)
+    xb = x[6:nb].reshape(n, 6)
+    corr = x[nb:]
+    pts, edge, corners_l = _corrected(J, corr)
+    Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
+    tb = J.tb0 + xb[:, 3:]
+    Jl = _left_jacobian(x[:3])
+    Jlb = _left_jacobian(xb[:, :3])
+    rows, cols, vals = [], [], []
+    row0 = 0
+
+    # image term: rows of board i depend on its 6 pose parameters only
+    nc = J.inner.shape[0]
+    h = 1e-6
+    blocks = np.empty((n, nc, 2, 6))
+    for j in range(6):
+        d = np.zeros(6)
+        d[j] = h
+        res = []
+        for sgn in (1.0, -1.0):
+            xbj = xb + sgn * d
+            Rbj = Rotation.from_rotvec(xbj[:, :3]).as_matrix() @ J.Rb0
+            Xc = np.einsum("nij,kj->nki", Rbj, J.inner) + (J.tb0 + xbj[:, 3:])[:, None, :]
+            uv, _ = camera.project(Xc.reshape(-1, 3))
+            res.append(np.where(np.isfinite(uv), uv, 0.0).reshape(n, nc, 2))
+        blocks[..., j] = (res[0] - res[1]) / (2 * h)
+    r_img = np.arange(2 * nc * n).reshape(n, nc, 2)
+    rows.append(np.repeat(r_img[..., None], 6, axis=-1).ravel())
+    cols.append(
+        np.broadcast_to(
+            6 + 6 * np.arange(n)[:, None, None, None] + np.arange(6), blocks.shape
+        ).ravel()
+    )
+    vals.append(blocks.ravel() / sig["image"])
+    row0 += 2 * nc * n
+
+    def lidar_rows(p, cap, G, ray, ring_col, ring_share, sigma):
+        """Rows d f / d params for residuals f = G . q (q: the point in board ``cap``'s frame,
+        G = Rb g in the camera frame with g = df/dq): extrinsic, board, ring columns."""
+        nonlocal row0
+        a = p @ R.T
+        v = a + t - tb[cap]
+        d_rot = np.einsum("pi,pij->pj", np.cross(a, G), np.broadcast_to(Jl, (len(p), 3, 3)))
+        d_brot = np.einsum("pi,pij->pj", np.cross(G, v), Jlb[cap])
+        block = np.hstack([d_rot, G, d_brot, -G]) / sigma  # (m, 12)
+        r = row0 + np.arange(len(p))
+        rows.append(np.repeat(r, 12))
+        c_board = 6 + 6 * cap[:, None] + np.arange(6)
+        cols.append(np.hstack([np.broadcast_to(np.arange(6), (len(p), 6)), c_board]).ravel())
+        vals.append(block.ravel())
+        if J.n_ring and ray is not None:
+            dc = np.einsum("pi,pi->p", G, ray @ R.T) / sigma
+            if ring_col is not None:
+                ok = ring_col >= 0
+                rows.append(r[ok])
+                cols.append(nb + ring_col[ok])
+                vals.append(dc[ok])
+            else:  # corners: the capture's mean correction
+                share = ring_share[cap]  # (m, R)
+                ii, kk = np.nonzero(share)
+                rows.append(r[ii])
+                cols.append(nb + kk)
+                vals.append(dc[ii] * share[ii, kk])
+        row0 += len(p)
+
+    lidar_rows(pts, J.pcap, Rb[J.pcap, :, 2], J.pu, J.pring, None, sig["plane"])
+    if edge.shape[0]:
+        q = np.einsum("pji,pj->pi", Rb[J.ecap], edge @ R.T + t - tb[J.ecap])
+        s = np.sign(q[:, :2] - J.centre)
+        d = np.abs(q[:, :2] - J.centre) - J.half
+        o = np.clip(d, 0, None)
+        on = np.linalg.norm(o, axis=1)
+        g = np.zeros((len(q), 3))
+        out = on > 0
+        g[out, :2] = o[out] / on[out, None] * s[out]
+        k = np.argmax(d, axis=1)
+        inn = np.flatnonzero(~out)
+        g[inn, k[inn]] = s[inn, k[inn]]
+        G = np.einsum("pij,pj->pi", Rb[J.ecap], g)
+        lidar_rows(edge, J.ecap, G, J.eu, J.ering, None, sig["edge"])
+    if corners_l.shape[0]:
+        m = corners_l.shape[0]
+        p3 = np.repeat(corners_l, 3, axis=0)
+        cap3 = np.repeat(J.ccap, 3)
+        G = Rb[cap3, :, np.tile(np.arange(3), m)]  # row k of q - corner_b: g = e_k
+        lidar_rows(
+            p3,
+            cap3,
+            G,
+            np.repeat(J.corner_u, 3, axis=0) if J.n_ring else None,
+            None,
+            J.cap_ring_share,
+            sig["corner"],
+        )
+    if J.n_ring:
+        rows.append(row0 + np.arange(J.n_ring))
+        cols.append(nb + np.arange(J.n_ring))
+        vals.append(np.full(J.n_ring, 1.0 / sig["ring"]))
+        row0 += J.n_ring
+        if J.ring_mean_sigma_m is not None:
+            rows.append(np.full(J.n_ring, row0))
+            cols.append(nb + np.arange(J.n_ring))
+            vals.append(np.full(J.n_ring, 1.0 / (J.n_ring * J.ring_mean_sigma_m)))
+            row0 += 1
+    return csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(row0, nb + J.n_ring),
+    )
+
+
+def _joint_rows(J: _Joint) -> tuple[np.ndarray, np.ndarray]:
+    """(capture index, depends-on-extrinsic) of every residual row, in _joint_raw order."""
+    n = J.Rb0.shape[0]
+    nc = J.inner.shape[0]
+    caps = [np.repeat(np.arange(n), 2 * nc), J.pcap]
+    dep = [np.zeros(2 * nc * n, bool), np.ones(J.pcap.size, bool)]
+    if J.edge.shape[0]:
+        caps.append(J.ecap)
+        dep.append(np.ones(J.ecap.size, bool))
+    if J.corners_l.shape[0]:
+        caps.append(np.repeat(J.ccap, 3))
+        dep.append(np.ones(3 * J.ccap.size, bool))
+    if J.n_ring:
+        caps.append(np.full(J.n_ring_rows, -1))
+        dep.append(np.zeros(J.n_ring_rows, bool))
+    return np.concatenate(caps), np.concatenate(dep)
+
+
+def _robust_lm(fun, jac, x0, loss: str, f_scale: float, max_iter: int = 60, tol: float = 1e-10):
+    """Levenberg-Marquardt on iteratively re-weighted residuals (robust ``loss`` at
+    ``f_scale``, scipy's definitions): minimises 0.5 f_scale^2 sum rho((r / f_scale)^2).
+
+    Made for the joint problem: a sparse Jacobian with a few hundred columns, whose normal
+    matrix is small and solved directly (scipy's sparse 'trf' takes inexact steps and
+    converges slowly along weakly determined directions such as a common range offset).
+
+    Returns:
+        (x, residuals at x, the loss-weighted Jacobian (sparse) at x, cost at x).
+    """
+    from scipy.sparse import diags
+
+    def cost_of(r):
+        return 0.5 * f_scale**2 * float(_loss_rho((r / f_scale) ** 2, loss).sum())
+
+    x = np.asarray(x0, dtype=np.float64).copy()
+    r = fun(x)
+    cost = cost_of(r)
+    lam = 1e-4
+    for _ in range(max_iter):
+        w = np.sqrt(_loss_weights((r / f_scale) ** 2, loss))
+        Jw = diags(w) @ jac(x)
+        H = (Jw.T @ Jw).toarray()
+        g = Jw.T @ (r * w)
+        d = np.maximum(np.diag(H), 1e-12)
+        improved = False
+        for _ in range(10):
+            try:
+                dx = -np.linalg.solve(H + lam * np.diag(d), g)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            r_new = fun(x + dx)
+            cost_new = cost_of(r_new)
+            if cost_new <= cost:
+                improved = True
+                break
+            lam *= 10
+        if not improved:
+            break
+        x, r, drop, cost = x + dx, r_new, cost - cost_new, cost_new
+        lam = max(lam / 10, 1e-9)
+        if drop <= tol * max(cost, 1e-300) or np.abs(dx).max() < 1e-12:
+            break
+    w = np.sqrt(_loss_weights((r / f_scale) ** 2, loss))
+    return x, r, (diags(w) @ jac(x)).tocsr(), cost
+
+
+def refine_joint(
+    captures: Sequence[CaptureFeatures],
+    T_init: np.ndarray,
+    camera: CameraModel,
+    board: Board,
+    settings: SolverSettings | None = None,
+    sigmas: dict | None = None,
+    rings: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
+    ring_prior_m: float = 0.03,
+    ring_mean_sigma_m: float | None = None,
+) -> tuple[np.ndarray, dict]:
+    """Joint refinement of ``T_cam_lidar`` and every board pose ``T_cam_board``.
+
+    Unknowns: the extrinsic and one board pose per capture (6 + 6 n). Residuals: the image's
+    inner corners reprojected through each board pose (px, sigma ``image``), and the LiDAR
+    terms (plane, edge, corner) in each board's frame. The image alone fixes a board's
+    in-plane position well but its depth and tilt less so (PnP); the LiDAR measures the
+    plane directly: refining both together uses each sensor where it is strong. The sigmas
+    start from ``sigmas`` (the fixed-plane fit's) and the PnP RMS, and are re-estimated once
+    from the residuals (1.4826 MAD). The covariance is the extrinsic's 6x6 block of
+    ``(J^T J)^-1 s^2`` (board poses marginalised).
+
+    With ``rings`` (per capture: the ring id of every LiDAR board point and of every edge
+    point), one range correction per ring is estimated as well: every point, edge point and
+    (by the capture's mean) corner moves along its ray by its ring's correction. This is the
+    per-laser range offset of multi-beam LiDARs (a few cm each on a VLP-16), which tilts and
+    bends the board planes; a Gaussian prior of ``ring_prior_m`` keeps rings seen by few
+    boards near 0.
+
+    Returns:
+        (T_cam_lidar (4, 4), info) with ``covariance``, ``sigmas``, ``reduced_chi2``,
+        ``n_residuals``, ``T_cam_board`` (n, 4, 4) refined board poses, ``loo``: a
+        function giving the leave-one-out extrinsics (Gauss-Newton steps, see
+        :func:`leave_one_out_transforms`), and with ``rings``, ``ring_corrections_m``
+        {ring id: metres to add to that ring's ranges} and ``ring_std_m`` {ring id: std}.
+    """
+    s = settings or SolverSettings()
+    T0 = check_transform(T_init, "T_init", tol=1e-4)
+    J = _joint_build(captures, T0, board, s)
+    n = len(captures)
+    if rings is not None:
+        if len(rings) != n:
+            raise ConfigError(f"refine_joint: {len(rings)} ring arrays for {n} captures")
+        _joint_rings(J, captures, rings, s, ring_prior_m)
+        J.ring_mean_sigma_m = ring_mean_sigma_m
+    rms = np.array([c.image.reprojection_rms_px for c in captures], dtype=np.float64)
+    rms = rms[np.isfinite(rms)]
+    sig = {
+        "image": max(float(np.median(rms)) if rms.size else 0.5, 0.05),
+        "plane": (sigmas or {}).get("plane", s.point_sigma_m),
+        "edge": (sigmas or {}).get("edge", s.edge_sigma_m),
+        "corner": (sigmas or {}).get("corner", s.corner_sigma_m),
+        "ring": ring_prior_m,
+    }
+
+    def whiten(raw, sg):
+        return np.concatenate([raw[k] / sg[k] for k in JOINT_TERMS if k in raw])
+
+    x = np.zeros(6 + 6 * n + J.n_ring)
+    for _ in range(2):  # solve, re-estimate the sigmas, solve again
+        x, f, Jw, cost = _robust_lm(
+            lambda v, sg=sig: whiten(_joint_raw(v, J, camera), sg),
+            lambda v, sg=sig: _joint_jac(v, J, camera, sg),
+            x,
+            s.loss,
+            s.f_scale,
+        )
+        raw = _joint_raw(x, J, camera)
+        floors = {
+            "image": 0.02,
+            "plane": s.sigma_floor_fraction * s.point_sigma_m,
+            "edge": s.sigma_floor_fraction * s.edge_sigma_m,
+            "corner": s.sigma_floor_fraction * s.corner_sigma_m,
+        }
+        sig = {
+            k: (
+                max(1.4826 * float(np.median(np.abs(raw[k]))), floors[k])
+                if k in raw and k in floors and raw[k].size >= 6
+                else sig[k]
+            )
+            for k in sig
+        }
+    R, t = _pose(x[:6], T0)
+    T = make_transform(R, t)
+    m, p = f.size, x.size
+    chi2 = float(2 * cost / max(m - p, 1))
+    H = (Jw.T @ Jw).toarray()
+    try:
+        H_inv = np.linalg.inv(H) * chi2
+    except np.linalg.LinAlgError:
+        H_inv = np.full((p, p), np.inf)
+    cov = H_inv[:6, :6]
+    xb = x[6 : 6 + 6 * n].reshape(n, 6)
+    Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
+    T_boards = np.stack([make_transform(Rb[i], J.tb0[i] + xb[i, 3:]) for i in range(n)])
+    w = np.sqrt(_loss_weights((f / s.f_scale) ** 2, s.loss))
+    rw = f * w
+    caps, _ = _joint_rows(J)
+
+    def loo() -> list[np.ndarray]:
+        out = []
+        g = Jw.T @ rw
+        for k in range(n):
+            rows = caps == k
+            keep = np.ones(p, bool)
+            keep[6 + 6 * k : 12 + 6 * k] = False
+            Jk = Jw[rows].toarray()[:, keep]
+            Hk = H[np.ix_(keep, keep)] - Jk.T @ Jk
+            gk = g[keep] - Jk.T @ rw[rows]
+            try:
+                dx = -np.linalg.solve(Hk, gk)
+            except np.linalg.LinAlgError:
+                out.append(T)
+                continue
+            Rk, tk = _pose(dx[:6], T)
+            out.append(make_transform(Rk, tk))
+        return out
+
+    info = {
+        "covariance": cov,
+        "sigmas": sig,
+        "reduced_chi2": chi2,
+        "n_residuals": m,
+        "T_cam_board": T_boards,
+        "loo": loo,
+    }
+    if J.n_ring:
+        std = np.sqrt(np.clip(np.diag(H_inv)[6 + 6 * n :], 0, None))
+        info["ring_corrections_m"] = {int(r): float(v) for r, v in zip(J.ring_ids, x[6 + 6 * n :])}
+        info["ring_std_m"] = {int(r): float(v) for r, v in zip(J.ring_ids, std)}
+    return T, info

@@ -125,7 +125,7 @@ def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
     truth = read_ground_truth(sim_folder)["T_cam_lidar"]
     ext = read_yaml(out / "extrinsics.yaml")
     dt, dr = transform_difference(np.array(ext["T_cam_lidar"]), truth)
-    # measured 0.14 cm / 0.06 deg; tolerance 1 cm / 0.3 deg
+    # measured 0.13 cm / 0.03 deg; tolerance 1 cm / 0.3 deg
     assert dt < 0.01 and dr < 0.3
     assert np.array(ext["covariance"]).shape == (6, 6)
     assert len(ext["xyz_m"]) == 3 and len(ext["quat_xyzw"]) == 4 and len(ext["rpy_rad"]) == 3

@@ -65,6 +65,7 @@ class _Joint:
     corner_u: np.ndarray | None = None  # (C, 3)
     ring_prior_m: float = 0.03
     ring_mean_sigma_m: float | None = None  # prior on the mean correction (None: free)
+    ring_applied: np.ndarray | None = None  # (R,) corrections already applied (prior on total)
 
     @property
     def n_ring(self) -> int:
@@ -187,9 +188,11 @@ def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
     if corners_l.shape[0]:
         out["corner"] = (to_board(corners_l, J.ccap) - J.corners_b).ravel()
     if corr.size:
-        out["ring"] = corr  # the prior: corrections of a few cm at most (sigma ring_prior_m)
+        # the prior: total corrections of a few cm at most (sigma ring_prior_m)
+        total = corr if J.ring_applied is None else corr + J.ring_applied
+        out["ring"] = total
         if J.ring_mean_sigma_m is not None:  # whitened: mean / ring_mean_sigma_m
-            out["ring"] = np.r_[corr, corr.mean() * J.ring_prior_m / J.ring_mean_sigma_m]
+            out["ring"] = np.r_[total, total.mean() * J.ring_prior_m / J.ring_mean_sigma_m]
     return out
 
 
@@ -406,6 +409,7 @@ def refine_joint(
     rings: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
     ring_prior_m: float = 0.03,
     ring_mean_sigma_m: float | None = None,
+    ring_applied_m: dict[int, float] | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Joint refinement of ``T_cam_lidar`` and every board pose ``T_cam_board``.
 
@@ -423,7 +427,8 @@ def refine_joint(
     (by the capture's mean) corner moves along its ray by its ring's correction. This is the
     per-laser range offset of multi-beam LiDARs (a few cm each on a VLP-16), which tilts and
     bends the board planes; a Gaussian prior of ``ring_prior_m`` keeps rings seen by few
-    boards near 0.
+    boards near 0 (on the total, with ``ring_applied_m``: the corrections the points already
+    carry from an earlier pass; ``ring_mean_sigma_m``: a prior on their mean too).
 
     Returns:
         (T_cam_lidar (4, 4), info) with ``covariance``, ``sigmas``, ``reduced_chi2``,
@@ -441,6 +446,8 @@ def refine_joint(
             raise ConfigError(f"refine_joint: {len(rings)} ring arrays for {n} captures")
         _joint_rings(J, captures, rings, s, ring_prior_m)
         J.ring_mean_sigma_m = ring_mean_sigma_m
+        if ring_applied_m:
+            J.ring_applied = np.array([ring_applied_m.get(int(r), 0.0) for r in J.ring_ids])
     rms = np.array([c.image.reprojection_rms_px for c in captures], dtype=np.float64)
     rms = rms[np.isfinite(rms)]
     sig = {

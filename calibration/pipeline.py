@@ -504,8 +504,10 @@ def solve_outcomes(
     settings: CalibrationSettings,
 ) -> tuple[ExtrinsicResult, list[CaptureOutcome]]:
     """Solve from the captures with features; with ``guide_lidar``, first a quick
-    fixed-plane solve that guides a re-detection of every LiDAR board (:func:`second_pass`),
-    then the full solve.
+    fixed-plane solve that guides a re-detection of every LiDAR board (:func:`second_pass`);
+    when wanted (``settings.ring_corrections``), the LiDAR's per-ring range corrections
+    (:mod:`.ring_corrections`: the clouds are corrected and the boards re-detected); then
+    the full solve. The result carries the corrections (``ring_corrections_m``).
 
     Returns:
         (result, the outcomes with features, in the order ``result`` indexes them).

@@ -85,6 +85,7 @@ def estimate(
             rings=rings,
             ring_prior_m=settings.ring_prior_m,
             ring_mean_sigma_m=settings.ring_mean_sigma_m,
+            ring_applied_m=total,
         )
         step = info["ring_corrections_m"]
         std = info["ring_std_m"]

@@ -258,18 +258,24 @@ def image_sides(pairs, camera, board, settings) -> dict[str, tuple]:
     jobs = settings.jobs or min(os.cpu_count() or 1, 4)
     jobs = max(1, min(jobs, len(todo)))
     out: dict[str, tuple] = {}
-    if jobs == 1:
-        for k, p in enumerate(todo, 1):
-            out[p.id] = _image_file_side(p, camera, board, settings)
-            _log_image(k, len(todo), p.id, out[p.id])
-        return out
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures.process import BrokenProcessPool
 
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {pool.submit(_image_file_side, p, camera, board, settings): p.id for p in todo}
-        for k, fut in enumerate(as_completed(futures), 1):
-            out[futures[fut]] = fut.result()
-            _log_image(k, len(todo), futures[fut], out[futures[fut]])
+        try:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                futures = {
+                    pool.submit(_image_file_side, p, camera, board, settings): p.id for p in todo
+                }
+                for k, fut in enumerate(as_completed(futures), 1):
+                    out[futures[fut]] = fut.result()
+                    _log_image(k, len(todo), futures[fut], out[futures[fut]])
+            return out
+        except (OSError, BrokenProcessPool) as exc:  # no worker processes here: go on in one
+            log.warning("image side: worker processes failed (%s); continuing in one", exc)
+    for k, p in enumerate([p for p in todo if p.id not in out], len(out) + 1):
+        out[p.id] = _image_file_side(p, camera, board, settings)
+        _log_image(k, len(todo), p.id, out[p.id])
     return out
 
 

@@ -150,6 +150,30 @@ def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
     assert np.allclose(R, np.array(ext["T_cam_lidar"])[:3, :3], atol=1e-6)
 
 
+def test_image_side_in_worker_processes_same_as_in_one(sim_folder, monkeypatch):
+    import concurrent.futures
+
+    from lidarcam.calibration.board import Board
+    from lidarcam.calibration.pipeline import image_sides
+    from lidarcam.camera import CameraModel
+
+    pairs = pair_captures(sim_folder / "images", sim_folder / "clouds")[:3]
+    camera = CameraModel.from_file(sim_folder / "camera.yaml")
+    board = Board.from_file(sim_folder / "board.yaml")
+    one = image_sides(pairs, camera, board, CalibrationSettings(jobs=1))
+    two = image_sides(pairs, camera, board, CalibrationSettings(jobs=2))
+    assert sorted(one) == sorted(two) == [p.id for p in pairs]
+    for k in one:
+        assert one[k][1] is None and np.allclose(one[k][0].corners_px, two[k][0].corners_px)
+
+    def no_pool(*args, **kwargs):
+        raise OSError("no semaphores here")
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", no_pool)
+    fallback = image_sides(pairs, camera, board, CalibrationSettings(jobs=2))
+    assert all(fallback[k][1] is None for k in one)
+
+
 def test_calibrate_bad_captures_reported_not_fatal(sim_folder, tmp_path):
     from lidarcam.datasets.simulator import read_ground_truth
 

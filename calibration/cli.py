@@ -144,7 +144,9 @@ def run_calibrate(args) -> int:
     )
     std = rep["std"]
     print(
-        "std: rotation [" + ", ".join(f"{v:.3f}" for v in std["rotation_deg"]) + "] deg, "
+        f"std ({rep['covariance_method']}): rotation ["
+        + ", ".join(f"{v:.3f}" for v in std["rotation_deg"])
+        + "] deg, "
         "translation [" + ", ".join(f"{v * 100:.2f}" for v in std["translation_m"]) + "] cm"
     )
     rings = rep.get("lidar_ring_corrections")

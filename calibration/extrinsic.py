@@ -551,6 +551,29 @@ def leave_one_out_transforms(
     return out
 
 
+def jackknife_covariance(T_cam_lidar: np.ndarray, transforms: Sequence[np.ndarray]) -> np.ndarray:
+    """(6, 6) jackknife covariance of ``T_cam_lidar`` from its n leave-one-out refits:
+    ``(n - 1) / n * sum (x_i - mean)(x_i - mean)^T`` with x_i the refit as a perturbation of
+    ``T_cam_lidar`` (rotation vector of R_i R^T about the camera axes, rad; t_i - t, m), in
+    the order of :attr:`ExtrinsicResult.covariance`. Unlike the Jacobian's, it includes how
+    much the captures disagree with one another (not what they share: the intrinsics, the
+    LiDAR's common range offset)."""
+    n = len(transforms)
+    if n < 2:
+        raise ConfigError(f"jackknife: needs >= 2 leave-one-out fits, got {n}")
+    R = T_cam_lidar[:3, :3]
+    x = np.array(
+        [
+            np.r_[
+                Rotation.from_matrix(Ti[:3, :3] @ R.T).as_rotvec(), Ti[:3, 3] - T_cam_lidar[:3, 3]
+            ]
+            for Ti in transforms
+        ]
+    )
+    d = x - x.mean(axis=0)
+    return (n - 1) / n * d.T @ d
+
+
 def solve_planes_reference(
     points_lidar: Sequence[np.ndarray],
     T_cam_board: Sequence[np.ndarray],

@@ -27,8 +27,15 @@ from lidarcam.errors import CalibrationError, ConfigError, DataError
 from lidarcam.geometry import invert_transform, transform_points
 
 from .board import Board
-from .capture_errors import CaptureError, capture_error, leave_one_out
-from .extrinsic import CaptureFeatures, ExtrinsicResult, SolverSettings, solve_extrinsic
+from .capture_errors import CaptureError, capture_error
+from .extrinsic import (
+    CaptureFeatures,
+    ExtrinsicResult,
+    SolverSettings,
+    jackknife_covariance,
+    leave_one_out_transforms,
+    solve_extrinsic,
+)
 from .features import CaptureRejected
 
 log = logging.getLogger(__name__)
@@ -661,33 +668,42 @@ def calibrate(
         warnings.append(size_warning)
         log.warning(size_warning)
     t0 = time.perf_counter()
-    loo = {}
-    if settings.leave_one_out and result.loo_transforms is not None and len(result.used) >= 4:
-        for i, T_loo in zip(result.used, result.loo_transforms()):
-            loo[i] = capture_error(T_loo, features[i].image, features[i].lidar, camera)
-    elif settings.leave_one_out:
-        loo = leave_one_out(
-            features,
-            result.used,
-            result.T_cam_lidar,
-            camera,
-            board,
-            settings.solver,
-            result.sigmas,
-        )
+    loo_T: dict[int, np.ndarray] = {}
+    if settings.leave_one_out and len(result.used) >= 4:  # leaving one out keeps >= 3 boards
+        if result.loo_transforms is not None:
+            transforms = result.loo_transforms()
+        else:
+            transforms = leave_one_out_transforms(
+                [features[j] for j in result.used],
+                result.T_cam_lidar,
+                camera,
+                board,
+                settings.solver,
+                result.sigmas,
+            )
+        loo_T = dict(zip(result.used, transforms))
+    loo = {
+        i: capture_error(T, features[i].image, features[i].lidar, camera) for i, T in loo_T.items()
+    }
+    covariance, covariance_method = result.covariance, "statistical (Jacobian of the fit)"
+    if len(loo_T) >= 4:
+        covariance = jackknife_covariance(result.T_cam_lidar, list(loo_T.values()))
+        covariance_method = f"jackknife over the {len(loo_T)} leave-one-out fits"
     timing["leave_one_out_s"] = time.perf_counter() - t0
     for w in result.warnings:
         log.warning(w)
     warnings += result.warnings
     rows = _capture_rows(outcomes, result, index_of, loo)
-    std = result.std_rad_m
+    std = np.sqrt(np.clip(np.diag(covariance), 0, None))
     report = {
         **base_report,
         "n_used": len(result.used),
         "captures": rows,
         "mean": rep.mean_of(rows),
         "T_cam_lidar": result.T_cam_lidar,
-        "covariance": result.covariance,
+        "covariance": covariance,
+        "covariance_method": covariance_method,
+        "covariance_statistical": result.covariance,
         "std": {"rotation_deg": np.degrees(std[:3]), "translation_m": std[3:]},
         "sigmas": result.sigmas,
         "reduced_chi2": result.reduced_chi2,
@@ -710,12 +726,13 @@ def calibrate(
         outputs += rep.write_extrinsics(
             out_dir,
             result.T_cam_lidar,
-            result.covariance,
+            covariance,
             inputs,
             settings.to_dict(),
             settings.export_kitti,
             settings.export_ros,
             report["lidar_ring_corrections"],
+            covariance_method,
         )
         t0 = time.perf_counter()
         if settings.figures:
@@ -744,9 +761,7 @@ def calibrate(
     else:
         timing["total_s"] = time.perf_counter() - t_start
         report["timing_s"] = timing
-    return CalibrationResult(
-        result.T_cam_lidar, result.covariance, report, result, outcomes, outputs
-    )
+    return CalibrationResult(result.T_cam_lidar, covariance, report, result, outcomes, outputs)
 
 
 def _write_overlays(folder: Path, outcomes, rows, result, camera, scale) -> list[Path]:

@@ -18,7 +18,9 @@ figures (per-capture error bars, LiDAR-on-image overlays, board coverage).
                "loo_reprojection_error_px": float|null},
       "n_captures": int, "n_used": int,
       "T_cam_lidar": 4x4, "covariance": 6x6 (rx ry rz tx ty tz; rad, m),
-      "std": {"rotation_deg": [3], "translation_m": [3]},
+      "covariance_method": str (jackknife over the leave-one-out fits when there are >= 4,
+          else the fit's Jacobian), "covariance_statistical": 6x6 (the Jacobian's),
+      "std": {"rotation_deg": [3], "translation_m": [3]} (of "covariance"),
       "sigmas": {"plane": m, "edge": m, "corner": m, "pixel": px},
       "warnings": [str], "timing_s": {...}
     }
@@ -73,6 +75,7 @@ def extrinsics_document(
     inputs: dict,
     settings: dict | None = None,
     ring_corrections: dict | None = None,
+    covariance_method: str | None = None,
 ) -> dict:
     """The ``extrinsics.yaml`` mapping (DESIGN.md): T, xyz + quaternion + rpy, covariance,
     and the LiDAR's per-ring range corrections when they were estimated
@@ -88,6 +91,7 @@ def extrinsics_document(
         "covariance": np.asarray(covariance).tolist(),
         "covariance_order": ["rx_rad", "ry_rad", "rz_rad", "tx_m", "ty_m", "tz_m"],
         "covariance_note": "rotation as a left perturbation about the camera axes",
+        "covariance_method": covariance_method or "statistical (Jacobian of the fit)",
         "std": {"rotation_deg": np.degrees(std[:3]).tolist(), "translation_m": std[3:].tolist()},
         "inputs": inputs,
         "settings": settings or {},
@@ -138,11 +142,14 @@ def write_extrinsics(
     export_kitti: bool = False,
     export_ros: bool = False,
     ring_corrections: dict | None = None,
+    covariance_method: str | None = None,
 ) -> list[Path]:
     """Write ``extrinsics.yaml`` and, on request, ``calib_velo_to_cam.txt`` and
     ``static_transform_publisher.txt``. Returns the paths written."""
     out = Path(out)
-    doc = extrinsics_document(T_cam_lidar, covariance, inputs, settings, ring_corrections)
+    doc = extrinsics_document(
+        T_cam_lidar, covariance, inputs, settings, ring_corrections, covariance_method
+    )
     paths = [write_yaml(out / "extrinsics.yaml", doc)]
     if export_kitti:
         paths.append(

@@ -137,6 +137,12 @@ def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
         assert c["translation_error_m"] < 0.03 and c["rotation_error_deg"] < 2
     assert report["mean"]["reprojection_error_px"] < 3
     assert np.array(report["covariance"]).shape == (6, 6)
+    # the jackknife over the leave-one-out fits: where the noise model holds (simulated),
+    # about the Jacobian's (measured 0.75-1.2x); on real data it is 3-8x wider
+    assert report["covariance_method"].startswith("jackknife over the 8 ")
+    jack = np.sqrt(np.diag(report["covariance"]))
+    stat = np.sqrt(np.diag(report["covariance_statistical"]))
+    assert (jack > stat / 3).all() and (jack < 3 * stat).all() and (jack[3:] < 0.01).all()
     for name in (
         "errors.png",
         "coverage.png",

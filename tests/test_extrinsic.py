@@ -322,3 +322,16 @@ def test_joint_refinement_recovers_ring_range_offsets():
     assert dt < 1e-3 and dr < 0.01
     assert dt < 0.2 * transform_difference(plain, T_TRUE)[0]
     assert all(0 < v < 0.01 for v in info["ring_std_m"].values())
+
+
+def test_jackknife_covariance_of_known_spread():
+    from lidarcam.calibration.extrinsic import jackknife_covariance
+
+    rng = np.random.default_rng(4)
+    shifts = rng.normal(0, 0.01, (40, 3))
+    fits = [make_transform(T_TRUE[:3, :3], T_TRUE[:3, 3] + d) for d in shifts]
+    C = jackknife_covariance(T_TRUE, fits)
+    d = shifts - shifts.mean(0)
+    assert np.allclose(C[3:, 3:], 39 / 40 * d.T @ d) and np.allclose(C[:3, :3], 0, atol=1e-20)
+    with pytest.raises(ConfigError, match="needs >= 2"):
+        jackknife_covariance(T_TRUE, fits[:1])

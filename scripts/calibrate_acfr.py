@@ -9,18 +9,22 @@ in the LiDAR frame, ``T_lidar_cam``, R = Rz(yaw) Ry(pitch) Rx(roll)):
 - difference in translation (cm) and rotation (deg), to the rows' mean and per row;
 - how closely the LiDAR board points, moved into the camera frame, lie on the board planes
   the images alone give (PnP): RMS point-to-plane distance with our extrinsic vs theirs, for
-  our board points and for the original tool's own ``poseN_target.pcd`` points;
-- the MATLAB errors of both extrinsics on our features.
+  our board points and for the original tool's own ``poseN_target.pcd`` points; each
+  extrinsic on the points as its tool uses them (ours with our per-ring range corrections,
+  theirs raw);
+- the MATLAB errors of both extrinsics (theirs on our detector's boards in the raw clouds);
+- with ``--two-fold``: calibrated on the odd captures, scored on the even ones, and back.
 
 Usage:
-    .venv/bin/python scripts/calibrate_acfr.py [--out acfr_out] [--no-joint]
+    .venv/bin/python scripts/calibrate_acfr.py [--out acfr_out] [--two-fold] [--no-joint]
+        [--ring-corrections auto|on|off] [--camera camera.yaml] [--jobs N]
 
 Equivalent CLI run (without the comparison)::
 
     lidarcam calibrate --images ../shared/data/acfr_vlp16_checkerboard/images \\
         --clouds '../shared/data/acfr_vlp16_checkerboard/pcd/*_full.pcd' \\
         --camera ../shared/data/acfr_vlp16_checkerboard/camera_info.yaml \\
-        --board OUT/board.yaml --out OUT --export kitti,ros
+        --board OUT/board.yaml --beam-divergence 0.003 --out OUT --export kitti,ros
 """
 
 from __future__ import annotations

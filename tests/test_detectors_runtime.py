@@ -303,8 +303,8 @@ def test_letterbox_rgb_unmapping_to_the_pixel(tmp_path):
     assert det(img_blue) == []
 
 
-def test_tiles_run_as_one_batch_and_merge(tmp_path):
-    det = load_detector(bright_box_model(tmp_path / "b.onnx"), names=["bright", "x"])
+def count_session_runs(det) -> list:
+    """Wrap the detector's ONNX session: the returned list gets each run's input shape."""
     calls = []
     real_run = det.session.run
 
@@ -313,6 +313,12 @@ def test_tiles_run_as_one_batch_and_merge(tmp_path):
         return real_run(names, feeds)
 
     det.session = type("S", (), {"run": staticmethod(counting_run)})()
+    return calls
+
+
+def test_tiles_run_as_one_batch_and_merge(tmp_path):
+    det = load_detector(bright_box_model(tmp_path / "b.onnx"), names=["bright", "x"])
+    calls = count_session_runs(det)
     img = black(375, 1242)
     img[150:250, 1000:1100] = 255  # inside the last tile only
     tiles = det.crops_for((1242, 375))
@@ -336,14 +342,7 @@ def test_object_cut_by_a_tile_edge_is_joined(tmp_path):
 
 def test_static_batch_runs_tiles_one_by_one(tmp_path):
     det = load_detector(bright_box_model(tmp_path / "b.onnx", batch=1), names=["bright", "x"])
-    calls = []
-    real_run = det.session.run
-
-    def counting_run(names, feeds):
-        calls.append(next(iter(feeds.values())).shape)
-        return real_run(names, feeds)
-
-    det.session = type("S", (), {"run": staticmethod(counting_run)})()
+    calls = count_session_runs(det)
     img = black(375, 1242)
     img[150:250, 100:200] = 255
     (d,) = det(img)

@@ -84,11 +84,12 @@ def _joint_rings(J: _Joint, captures, rings, s: SolverSettings, prior_m: float) 
     """Fill the per-ring fields of ``J`` from ``rings``: per capture (ring id of every LiDAR
     board point (K,), ring id of every edge point (E,)), global ring ids (e.g. the cloud's
     ``ring`` field)."""
-    point_rings = [
+    rows_per_capture = np.bincount(J.pcap, minlength=len(captures))
+    point_rings = [  # features-only boards (no points) stand in with rows of no ring
         np.asarray(r[0]).astype(int)[_subsample(len(c.lidar.points), s.max_points_per_capture)]
         if len(c.lidar.points)
-        else np.full(5, -1)
-        for c, r in zip(captures, rings)
+        else np.full(rows_per_capture[k], -1)
+        for k, (c, r) in enumerate(zip(captures, rings))
     ]
     edge_rings = [np.asarray(r[1]).astype(int) for r in rings]
     ids = np.unique(np.concatenate(point_rings + edge_rings))
@@ -156,18 +157,26 @@ def _corrected(J: _Joint, corr: np.ndarray):
     return pts, edge, corners
 
 
+def _board_poses(J: _Joint, xb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R_cam_board (n, 3, 3), t_cam_board (n, 3)) of the boards at parameters ``xb`` (n, 6)."""
+    return Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0, J.tb0 + xb[:, 3:]
+
+
+def _inner_uv(J: _Joint, Rb: np.ndarray, tb: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """(n * Nc, 2) pixels of every board's inner corners (NaN where not projectable)."""
+    Xc = np.einsum("nij,kj->nki", Rb, J.inner) + tb[:, None, :]
+    return camera.project(Xc.reshape(-1, 3))[0]
+
+
 def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
     n = J.Rb0.shape[0]
     R, t = _pose(x[:6], J.T0)
     xb = x[6 : 6 + 6 * n].reshape(n, 6)
     corr = x[6 + 6 * n :]
     pts, edge, corners_l = _corrected(J, corr)
-    Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
-    tb = J.tb0 + xb[:, 3:]
+    Rb, tb = _board_poses(J, xb)
     out = {}
-    Xc = np.einsum("nij,kj->nki", Rb, J.inner) + tb[:, None, :]
-    uv, _ = camera.project(Xc.reshape(-1, 3))
-    r = uv - J.uv
+    r = _inner_uv(J, Rb, tb, camera) - J.uv
     r[~np.isfinite(r)] = 1e3
     out["image"] = r.ravel()
 
@@ -226,8 +235,7 @@ def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
     xb = x[6:nb].reshape(n, 6)
     corr = x[nb:]
     pts, edge, corners_l = _corrected(J, corr)
-    Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
-    tb = J.tb0 + xb[:, 3:]
+    Rb, tb = _board_poses(J, xb)
     Jl = _left_jacobian(x[:3])
     Jlb = _left_jacobian(xb[:, :3])
     rows, cols, vals = [], [], []
@@ -242,10 +250,7 @@ def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
         d[j] = h
         res = []
         for sgn in (1.0, -1.0):
-            xbj = xb + sgn * d
-            Rbj = Rotation.from_rotvec(xbj[:, :3]).as_matrix() @ J.Rb0
-            Xc = np.einsum("nij,kj->nki", Rbj, J.inner) + (J.tb0 + xbj[:, 3:])[:, None, :]
-            uv, _ = camera.project(Xc.reshape(-1, 3))
+            uv = _inner_uv(J, *_board_poses(J, xb + sgn * d), camera)
             res.append(np.where(np.isfinite(uv), uv, 0.0).reshape(n, nc, 2))
         blocks[..., j] = (res[0] - res[1]) / (2 * h)
     r_img = np.arange(2 * nc * n).reshape(n, nc, 2)
@@ -264,7 +269,7 @@ def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
         nonlocal row0
         a = p @ R.T
         v = a + t - tb[cap]
-        d_rot = np.einsum("pi,pij->pj", np.cross(a, G), np.broadcast_to(Jl, (len(p), 3, 3)))
+        d_rot = np.cross(a, G) @ Jl
         d_brot = np.einsum("pi,pij->pj", np.cross(G, v), Jlb[cap])
         block = np.hstack([d_rot, G, d_brot, -G]) / sigma  # (m, 12)
         r = row0 + np.arange(len(p))
@@ -495,9 +500,8 @@ def refine_joint(
     except np.linalg.LinAlgError:
         H_inv = np.full((p, p), np.inf)
     cov = H_inv[:6, :6]
-    xb = x[6 : 6 + 6 * n].reshape(n, 6)
-    Rb = Rotation.from_rotvec(xb[:, :3]).as_matrix() @ J.Rb0
-    T_boards = np.stack([make_transform(Rb[i], J.tb0[i] + xb[i, 3:]) for i in range(n)])
+    Rb, tb = _board_poses(J, x[6 : 6 + 6 * n].reshape(n, 6))
+    T_boards = np.stack([make_transform(Rb[i], tb[i]) for i in range(n)])
     w = np.sqrt(_loss_weights((f / s.f_scale) ** 2, s.loss))
     rw = f * w
     caps, _ = _joint_rows(J)

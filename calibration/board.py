@@ -105,3 +105,27 @@ class Board:
         return c + np.array(
             [[-w / 2, -h / 2, 0], [w / 2, -h / 2, 0], [w / 2, h / 2, 0], [-w / 2, h / 2, 0]]
         )
+
+
+def box_sdf(local: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Signed distance (metres, > 0 outside) of 2-D points (N, 2), given in a rectangle's own
+    axes about its centre, to the rectangle of half sizes ``half`` (2,)."""
+    a = np.abs(local) - half
+    outside = np.hypot(np.maximum(a[:, 0], 0.0), np.maximum(a[:, 1], 0.0))
+    return outside + np.minimum(a.max(axis=1), 0.0)
+
+
+def box_sdf_gradient(local: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(N, 2) gradient of :func:`box_sdf` w.r.t. the points: outside, towards the nearest
+    boundary point; inside, along the axis of the nearest side (x on a tie)."""
+    a = np.abs(local) - half
+    o = np.maximum(a, 0.0)
+    out = np.hypot(o[:, 0], o[:, 1])
+    outside = out > 0
+    sign = np.sign(local)
+    grad = np.where(outside[:, None], sign * o / np.where(outside, out, 1.0)[:, None], 0.0)
+    along_x = ~outside & (a[:, 0] >= a[:, 1])
+    along_y = ~outside & ~along_x
+    grad[along_x, 0] = sign[along_x, 0]
+    grad[along_y, 1] = sign[along_y, 1]
+    return grad

@@ -50,7 +50,7 @@ from lidarcam.camera import CameraModel
 from lidarcam.errors import CalibrationError, ConfigError
 from lidarcam.geometry import check_transform, invert_transform, make_transform, transform_points
 
-from .board import Board
+from .board import Board, box_sdf
 from .capture_errors import CaptureError, capture_error, match_corners
 from .features import ImageBoard, LidarBoard
 
@@ -327,9 +327,7 @@ def _raw_residuals(x, T0, prob: _Problem, camera: CameraModel, s: SolverSettings
     if s.use_edges and prob.edge.shape[0]:
         e_cam = prob.edge @ R.T + t
         q = np.einsum("nij,nj->ni", prob.edge_R, e_cam) + prob.edge_t
-        d = np.abs(q[:, :2] - prob.centre) - prob.half
-        outside = np.linalg.norm(np.clip(d, 0, None), axis=1)
-        out["edge"] = outside + np.minimum(d.max(axis=1), 0.0)
+        out["edge"] = box_sdf(q[:, :2] - prob.centre, prob.half)
     if prob.corners_l.shape[0]:
         c_cam = prob.corners_l @ R.T + t
         if s.use_corners:

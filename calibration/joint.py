@@ -23,7 +23,7 @@ from lidarcam.camera import CameraModel
 from lidarcam.errors import ConfigError
 from lidarcam.geometry import check_transform, make_transform
 
-from .board import Board
+from .board import Board, box_sdf, box_sdf_gradient
 from .extrinsic import (
     CaptureFeatures,
     SolverSettings,
@@ -191,9 +191,7 @@ def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
         np.einsum("pj,pj->p", pc, normals[J.pcap]) - np.einsum("nj,nj->n", normals, tb)[J.pcap]
     )
     if edge.shape[0]:
-        q = to_board(edge, J.ecap)
-        d = np.abs(q[:, :2] - J.centre) - J.half
-        out["edge"] = np.linalg.norm(np.clip(d, 0, None), axis=1) + np.minimum(d.max(axis=1), 0)
+        out["edge"] = box_sdf(to_board(edge, J.ecap)[:, :2] - J.centre, J.half)
     if corners_l.shape[0]:
         out["corner"] = (to_board(corners_l, J.ccap) - J.corners_b).ravel()
     if corr.size:
@@ -295,16 +293,8 @@ def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
     lidar_rows(pts, J.pcap, Rb[J.pcap, :, 2], J.pu, J.pring, None, sig["plane"])
     if edge.shape[0]:
         q = np.einsum("pji,pj->pi", Rb[J.ecap], edge @ R.T + t - tb[J.ecap])
-        s = np.sign(q[:, :2] - J.centre)
-        d = np.abs(q[:, :2] - J.centre) - J.half
-        o = np.clip(d, 0, None)
-        on = np.linalg.norm(o, axis=1)
         g = np.zeros((len(q), 3))
-        out = on > 0
-        g[out, :2] = o[out] / on[out, None] * s[out]
-        k = np.argmax(d, axis=1)
-        inn = np.flatnonzero(~out)
-        g[inn, k[inn]] = s[inn, k[inn]]
+        g[:, :2] = box_sdf_gradient(q[:, :2] - J.centre, J.half)
         G = np.einsum("pij,pj->pi", Rb[J.ecap], g)
         lidar_rows(edge, J.ecap, G, J.eu, J.ering, None, sig["edge"])
     if corners_l.shape[0]:

@@ -49,7 +49,7 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from lidarcam.calibration.board import Board
+from lidarcam.calibration.board import Board, box_sdf, box_sdf_gradient
 from lidarcam.calibration.features import CaptureRejected, LidarBoard
 from lidarcam.calibration.plane import (
     azimuth_rad,
@@ -240,12 +240,7 @@ def rectangle_sdf(q: np.ndarray, centre: np.ndarray, theta: float, half: np.ndar
     The rectangle has centre (2,), half sizes ``half`` (2,) along its own axes, and its
     first axis at angle ``theta`` (radians) from the 2-D x axis.
     """
-    x, y = _rotate(q - centre, theta).T
-    ax = np.abs(x) - half[0]
-    ay = np.abs(y) - half[1]
-    outside = np.hypot(np.maximum(ax, 0.0), np.maximum(ay, 0.0))
-    inside = np.minimum(np.maximum(ax, ay), 0.0)
-    return outside + inside
+    return box_sdf(_rotate(q - centre, theta), half)
 
 
 def _sdf_jacobian(q, centre, theta, half, outside_only: bool) -> np.ndarray:
@@ -254,16 +249,11 @@ def _sdf_jacobian(q, centre, theta, half, outside_only: bool) -> np.ndarray:
     With outside_only, the derivatives of max(sdf, 0) (zero for points inside).
     """
     c, s = np.cos(theta), np.sin(theta)
-    x, y = _rotate(q - centre, theta).T
-    ax = np.abs(x) - half[0]
-    ay = np.abs(y) - half[1]
-    ox, oy = np.maximum(ax, 0.0), np.maximum(ay, 0.0)
-    out = np.hypot(ox, oy)
-    outside = out > 0
-    safe = np.where(outside, out, 1.0)
-    gx = np.where(outside, np.sign(x) * ox / safe, np.where(ax >= ay, np.sign(x), 0.0))
-    gy = np.where(outside, np.sign(y) * oy / safe, np.where(ax >= ay, 0.0, np.sign(y)))
+    local = _rotate(q - centre, theta)
+    x, y = local.T
+    gx, gy = box_sdf_gradient(local, half).T
     if outside_only:
+        outside = box_sdf(local, half) > 0
         gx, gy = gx * outside, gy * outside
     # x = dx c + dy s, y = -dx s + dy c, (dx, dy) = q - centre
     return np.stack([-gx * c + gy * s, -gx * s - gy * c, gx * y - gy * x], axis=1)

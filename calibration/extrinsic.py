@@ -46,11 +46,11 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from lidarcam.board import Board, box_sdf
 from lidarcam.camera import CameraModel
 from lidarcam.errors import CalibrationError, ConfigError
 from lidarcam.geometry import check_transform, invert_transform, make_transform, transform_points
 
-from .board import Board, box_sdf
 from .capture_errors import CaptureError, capture_error, match_corners
 from .features import ImageBoard, LidarBoard
 

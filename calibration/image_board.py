@@ -46,11 +46,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from lidarcam.board import Board
 from lidarcam.camera import CameraModel
 from lidarcam.errors import DataError
 from lidarcam.geometry import make_transform, transform_points
 
-from .board import Board
 from .features import CaptureRejected, ImageBoard
 
 log = logging.getLogger(__name__)

@@ -24,10 +24,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from lidarcam.board import Board
 from lidarcam.camera import CameraModel
 from lidarcam.errors import CalibrationError, ConfigError, DataError, LidarcamError
 
-from .board import Board
 from .features import CaptureRejected
 from .image_board import ImageBoardSettings, find_board_corners
 

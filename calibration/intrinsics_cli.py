@@ -83,7 +83,7 @@ def resolve_images(spec: str) -> list[Path]:
 def run_intrinsics(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from .board import Board
+    from lidarcam.board import Board
     from .intrinsics import IntrinsicsSettings, calibrate_intrinsics, write_intrinsics
 
     board = Board.from_file(args.board)

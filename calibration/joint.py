@@ -19,11 +19,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from lidarcam.board import Board, box_sdf, box_sdf_gradient
 from lidarcam.camera import CameraModel
 from lidarcam.errors import ConfigError
 from lidarcam.geometry import check_transform, make_transform
 
-from .board import Board, box_sdf, box_sdf_gradient
 from .extrinsic import (
     CaptureFeatures,
     SolverSettings,

@@ -49,7 +49,7 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from lidarcam.calibration.board import Board, box_sdf, box_sdf_gradient
+from lidarcam.board import Board, box_sdf, box_sdf_gradient
 from lidarcam.calibration.features import CaptureRejected, LidarBoard
 from lidarcam.calibration.plane import (
     azimuth_rad,

@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from lidarcam import __version__
+from lidarcam.board import Board
 from lidarcam.camera import CameraModel
 from lidarcam.errors import CalibrationError, ConfigError, DataError
 from lidarcam.geometry import invert_transform, transform_points
 
-from .board import Board
 from .capture_errors import CaptureError, capture_error
 from .extrinsic import (
     CaptureFeatures,

@@ -1,4 +1,5 @@
-"""``lidarcam fuse`` and ``lidarcam bench kitti``."""
+"""``lidarcam fuse`` and ``lidarcam project``; the box-source and fusion options that
+``lidarcam bench kitti`` shares."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 
-def _add_frame_source(p: argparse.ArgumentParser) -> None:
+def add_frame_source(p: argparse.ArgumentParser) -> None:
     """A KITTI frame (--kitti, --frame) or one capture of any plate (--image, --cloud, ...)."""
     p.add_argument("--kitti", type=Path, help="KITTI object folder (training/ or its parent)")
     p.add_argument("--frame", nargs="+", help="KITTI frame id(s), e.g. 000134")
@@ -19,7 +20,7 @@ def _add_frame_source(p: argparse.ArgumentParser) -> None:
     p.add_argument("--extrinsics", type=Path, help="extrinsics.yaml with T_cam_lidar")
 
 
-def _add_box_source(p: argparse.ArgumentParser) -> None:
+def add_box_source(p: argparse.ArgumentParser) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument(
         "--boxes",
@@ -45,7 +46,7 @@ def _add_box_source(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_fusion_options(p: argparse.ArgumentParser) -> None:
+def add_fusion_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--method",
         choices=("cluster", "shrink"),
@@ -60,7 +61,7 @@ def _add_fusion_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _fusion_settings(args):
+def fusion_settings_from_args(args):
     from lidarcam.fusion.associate import FusionSettings
 
     shrink = args.shrink if args.shrink is not None else (0.1 if args.method == "shrink" else 0.0)
@@ -71,7 +72,7 @@ def _fusion_settings(args):
     return FusionSettings(method=args.method, shrink=shrink)
 
 
-def _detector(args):
+def detector_from_args(args):
     if args.model is None:
         return None
     from lidarcam.detectors import load_detector
@@ -90,9 +91,9 @@ def add_fuse(subparsers) -> None:
         "estimate its distance and 3-D position. KITTI mode: --kitti DIR --frame ID."
         " Any sensor plate: --image, --cloud, --camera, --extrinsics.",
     )
-    _add_frame_source(p)
-    _add_box_source(p)
-    _add_fusion_options(p)
+    add_frame_source(p)
+    add_box_source(p)
+    add_fusion_options(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=run_fuse)
 
@@ -101,8 +102,8 @@ def run_fuse(args) -> int:
     from lidarcam.errors import ConfigError
     from lidarcam.io import write_json
 
-    settings = _fusion_settings(args)
-    detector = _detector(args)
+    settings = fusion_settings_from_args(args)
+    detector = detector_from_args(args)
     run = {"fusion": settings, "boxes": "labels" if detector is None else "detector"}
     if detector is not None and hasattr(detector, "describe"):
         run["detector"] = detector.describe()
@@ -148,94 +149,6 @@ def _print_objects(frame: str, objects) -> None:
         print(f"  {o['label'][:14]:14s} {d}  {o['n_points']:5d} pts{flag}")
 
 
-def add_bench_kitti(subparsers) -> None:
-    p = subparsers.add_parser(
-        "kitti",
-        help="LiDAR (and camera) range error against KITTI object labels",
-        description="For every labelled object: ground truth = range from the cam0_rect "
-        "origin to the nearest point of its 3-D box, and its centre; our "
-        "estimate; the errors, per class and distance bin.",
-    )
-    p.add_argument("--kitti", type=Path, required=True, help="KITTI object folder")
-    p.add_argument("--frames", nargs="+", default=None, help="frame ids (default: all)")
-    _add_box_source(p)
-    _add_fusion_options(p)
-    p.add_argument(
-        "--camera-range",
-        choices=("mono", "stereo"),
-        default=None,
-        help="also estimate ranges from the camera alone and report them beside",
-    )
-    p.add_argument(
-        "--min-points",
-        type=int,
-        default=20,
-        help="score labels whose 3-D box holds at least this many points",
-    )
-    p.add_argument(
-        "--max-occlusion",
-        type=int,
-        default=1,
-        help="score labels up to this KITTI occlusion level (0-3)",
-    )
-    p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.set_defaults(func=run_bench_kitti)
-
-
-def run_bench_kitti(args) -> int:
-    from lidarcam.errors import ConfigError
-    from lidarcam.fusion.bench_kitti import (
-        KittiBenchSettings,
-        format_table,
-        run_kitti_bench,
-        write_bench_outputs,
-    )
-
-    if args.boxes not in (None, "labels"):
-        raise ConfigError("bench kitti: --boxes must be 'labels' (or use --model)")
-    detector = _detector(args)
-    settings = KittiBenchSettings(
-        max_occlusion=args.max_occlusion, min_points=args.min_points, fusion=_fusion_settings(args)
-    )
-    camera_range = None
-    if args.camera_range:
-        from lidarcam.fusion.camera_range import kitti_camera_range_source
-
-        camera_range = kitti_camera_range_source(args.camera_range)
-    bench = run_kitti_bench(
-        args.kitti,
-        detector if detector is not None else "labels",
-        args.frames,
-        settings,
-        camera_range,
-    )
-    paths = write_bench_outputs(bench, args.out)
-    summary = bench["summary"]
-    print(
-        f"{summary['n_evaluated']} scored objects of {summary['n_labels']} labels, "
-        f"{len(summary['frames'])} frames"
-    )
-    for bad in summary["bad_frames"]:
-        print(f"  skipped frame {bad['frame']}: {bad['reason']}")
-    if "detection" in summary:
-        det = summary["detection"]
-
-        def fmt(v):
-            return "-" if v is None else f"{v:.3f}"
-
-        print(
-            f"detection: recall {fmt(det['recall'])}, precision {fmt(det['precision'])} "
-            f"(IoU 0.5; tp {det['tp']}, fp {det['fp']}, fn {det['fn']})"
-        )
-    print("LiDAR:")
-    print(format_table(summary, "lidar"))
-    if "camera" in summary:
-        print(f"camera ({args.camera_range}):")
-        print(format_table(summary, "camera"))
-    print("wrote " + ", ".join(str(p) for p in paths))
-    return 0
-
-
 def add_project(subparsers) -> None:
     p = subparsers.add_parser(
         "project",
@@ -244,7 +157,7 @@ def add_project(subparsers) -> None:
         "KITTI mode: --kitti DIR --frame ID. Any plate: --image, --cloud, --camera, "
         "--extrinsics.",
     )
-    _add_frame_source(p)
+    add_frame_source(p)
     p.add_argument(
         "--max-depth",
         type=float,

@@ -23,12 +23,12 @@ log = logging.getLogger("lidarcam")
 SUBCOMMANDS = [
     ("", "lidarcam.calibration.cli", "add_calibrate"),
     ("", "lidarcam.calibration.intrinsics_cli", "add_intrinsics"),
-    ("", "lidarcam.datasets.cli", "add_simulate"),
+    ("", "lidarcam.datasets.sim.cli", "add_simulate"),
     ("", "lidarcam.fusion.cli", "add_fuse"),
     ("", "lidarcam.fusion.cli", "add_project"),
     ("", "lidarcam.detectors.cli", "add_detect"),
-    ("bench", "lidarcam.fusion.cli", "add_bench_kitti"),
-    ("bench", "lidarcam.fusion.cone_cli", "add_bench_cones"),
+    ("bench", "lidarcam.bench.cli", "add_bench_kitti"),
+    ("bench", "lidarcam.bench.cli", "add_bench_cones"),
 ]
 GROUPS = {"bench": "benchmarks: range error against labels or tape-measured tables"}
 

@@ -33,7 +33,7 @@ from lidarcam.calibration.pipeline import (
     process_arrays,
     solve_outcomes,
 )
-from lidarcam.datasets.simulator import SimSettings, Simulation
+from lidarcam.datasets.sim.simulator import SimSettings, Simulation
 from lidarcam.errors import CalibrationError
 from lidarcam.geometry import transform_difference
 

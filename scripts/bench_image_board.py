@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lidarcam.calibration.board import Board
+from lidarcam.board import Board
 from lidarcam.calibration.features import CaptureRejected
 from lidarcam.calibration.image_board import ImageBoardSettings, detect_image_board
 from lidarcam.camera import CameraModel

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from lidarcam.calibration.pipeline import CalibrationSettings, calibrate
-from lidarcam.datasets.simulator import SimSettings, read_ground_truth, simulate_captures
+from lidarcam.datasets.sim.simulator import SimSettings, read_ground_truth, simulate_captures
 from lidarcam.geometry import transform_difference
 from lidarcam.io import write_json
 

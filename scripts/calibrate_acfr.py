@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from lidarcam.calibration.board import Board
+from lidarcam.board import Board
 from lidarcam.calibration.capture_errors import capture_error, mean_errors
 from lidarcam.calibration.features import CaptureRejected
 from lidarcam.calibration.lidar_board import LidarBoardSettings

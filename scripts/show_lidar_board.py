@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lidarcam.calibration.board import Board
+from lidarcam.board import Board
 from lidarcam.calibration.features import CaptureRejected
 from lidarcam.calibration.lidar_board import LidarBoardSettings, detect_lidar_board
 from lidarcam.clouds import read_cloud
@@ -106,7 +106,7 @@ def _settings(args) -> LidarBoardSettings:
 def simulated(args) -> int:
     """Detection on simulated captures against the simulator's true board pose."""
     from lidarcam.clouds import PointCloud
-    from lidarcam.datasets.simulator import SimSettings, Simulation
+    from lidarcam.datasets.sim.simulator import SimSettings, Simulation
 
     sim = Simulation.prepare(
         SimSettings(lidar=args.sim, n_poses=args.sim_poses, seed=args.sim_seed, render_images=False)

@@ -105,7 +105,7 @@ def test_cli_bad_paths_one_line_error(tmp_path, capsys):
 # --------------------------------------------------------------------------- simulated
 @pytest.fixture(scope="module")
 def sim_folder(tmp_path_factory) -> Path:
-    from lidarcam.datasets.simulator import SimSettings, simulate_captures
+    from lidarcam.datasets.sim.simulator import SimSettings, simulate_captures
 
     out = tmp_path_factory.mktemp("sim") / "captures"
     settings = SimSettings(n_poses=8, seed=3, range_noise_m=0.01, distance_m=(1.5, 3.5))
@@ -114,7 +114,7 @@ def sim_folder(tmp_path_factory) -> Path:
 
 
 def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
-    from lidarcam.datasets.simulator import read_ground_truth
+    from lidarcam.datasets.sim.simulator import read_ground_truth
 
     out = tmp_path / "out"
     rc = main(
@@ -159,7 +159,7 @@ def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
 def test_image_side_in_worker_processes_same_as_in_one(sim_folder, monkeypatch):
     import concurrent.futures
 
-    from lidarcam.calibration.board import Board
+    from lidarcam.board import Board
     from lidarcam.calibration.pipeline import image_sides
     from lidarcam.camera import CameraModel
 
@@ -181,7 +181,7 @@ def test_image_side_in_worker_processes_same_as_in_one(sim_folder, monkeypatch):
 
 
 def test_calibrate_bad_captures_reported_not_fatal(sim_folder, tmp_path):
-    from lidarcam.datasets.simulator import read_ground_truth
+    from lidarcam.datasets.sim.simulator import read_ground_truth
 
     folder = tmp_path / "caps"
     shutil.copytree(sim_folder, folder)
@@ -277,7 +277,7 @@ def test_ring_corrections_apply_and_board_rings():
 def test_calibrate_estimates_ring_range_offsets(tmp_path):
     """Simulated VLP-16 with per-laser range offsets (sigma 2 cm): the corrections recover
     them and the calibration gets more consistent and nearer the truth."""
-    from lidarcam.datasets.simulator import SimSettings, read_ground_truth, simulate_captures
+    from lidarcam.datasets.sim.simulator import SimSettings, read_ground_truth, simulate_captures
 
     folder = tmp_path / "caps"
     sim = SimSettings(

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import shared_path
 
-from lidarcam.calibration.board import Board
+from lidarcam.board import Board
 from lidarcam.calibration.features import CaptureRejected
 from lidarcam.calibration.lidar_board import (
     LidarBoardSettings,
@@ -435,7 +435,7 @@ def test_ransac_finds_the_dominant_plane():
 
 
 def test_simulated_vlp16_captures():
-    from lidarcam.datasets.simulator import SimSettings, Simulation
+    from lidarcam.datasets.sim.simulator import SimSettings, Simulation
 
     sim = Simulation.prepare(SimSettings(lidar="vlp16", n_poses=4, seed=3, render_images=False))
     for i in range(4):

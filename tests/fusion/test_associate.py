@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from conftest import SAMPLES, shared_path
 
+from lidarcam.bench.kitti import run_kitti_bench
 from lidarcam.camera import CameraModel
 from lidarcam.cli import main
 from lidarcam.errors import DataError
 from lidarcam.fusion.associate import FusionSettings, fuse_boxes
-from lidarcam.fusion.bench_kitti import run_kitti_bench
 from lidarcam.geometry import make_transform, transform_points
 
 # LiDAR x forward, y left, z up -> camera x right, y down, z forward.

@@ -9,11 +9,11 @@ import cv2
 import numpy as np
 import pytest
 
-from lidarcam.calibration.board import Board
+from lidarcam.board import Board
 from lidarcam.camera import CameraModel
 from lidarcam.clouds import read_cloud
-from lidarcam.datasets.lidar_models import get_lidar_model, scan_directions
-from lidarcam.datasets.simulator import (
+from lidarcam.datasets.sim.lidar_models import get_lidar_model, scan_directions
+from lidarcam.datasets.sim.simulator import (
     R_CAM_LIDAR_AXES,
     SimSettings,
     Simulation,

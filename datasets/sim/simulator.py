@@ -8,7 +8,7 @@ forward (``T_cam_lidar``: the usual axis swap plus a few degrees and 10-30 cm of
 Per pose the simulator
 
 - ray-casts one LiDAR sweep (beam elevations and azimuth step from the data sheet, see
-  :mod:`lidarcam.datasets.lidar_models`) with gaussian range noise of ``range_noise_m``
+  :mod:`lidarcam.datasets.sim.lidar_models`) with gaussian range noise of ``range_noise_m``
   (1 sigma, metres, along the ray) and intensities (board brighter than the clutter, white
   squares brighter than black ones, ground darkest), and records which points hit the board;
 - renders the camera image through the camera's distortion (``supersample`` x
@@ -54,16 +54,16 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from lidarcam.calibration.board import Board
+from lidarcam.board import Board
 from lidarcam.camera import CameraModel
 from lidarcam.clouds import PointCloud, write_pcd
-from lidarcam.datasets.lidar_models import (
+from lidarcam.datasets.sim.lidar_models import (
     LIDAR_MODELS,
     LidarModel,
     get_lidar_model,
     scan_directions,
 )
-from lidarcam.datasets.render import (
+from lidarcam.datasets.sim.render import (
     BOARD,
     BOX,
     GROUND_HIT,

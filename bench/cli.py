@@ -1,11 +1,19 @@
-"""``lidarcam bench cones``: range error of each sensor against tape-measured cone tables."""
+"""``lidarcam bench kitti`` (range error against KITTI labels) and ``lidarcam bench cones``
+(range error of each sensor against tape-measured cone tables)."""
 
 from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
 
 from lidarcam.errors import ConfigError
+from lidarcam.fusion.cli import (
+    add_box_source,
+    add_fusion_options,
+    detector_from_args,
+    fusion_settings_from_args,
+)
 
 log = logging.getLogger(__name__)
 
@@ -21,7 +29,7 @@ def _bins(text: str) -> tuple[float, ...]:
 
 def add_bench_cones(subparsers) -> None:
     """Add the ``cones`` benchmark to the ``bench`` group's subparsers."""
-    from lidarcam.fusion.cone_bench import ConeBenchSettings
+    from lidarcam.bench.cones import ConeBenchSettings
 
     d = ConeBenchSettings()
     p = subparsers.add_parser(
@@ -110,7 +118,7 @@ def format_table(summary: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lidarcam.fusion.cone_bench import ConeBenchSettings, run_cone_bench
+    from lidarcam.bench.cones import ConeBenchSettings, run_cone_bench
 
     try:
         settings = ConeBenchSettings(
@@ -125,4 +133,94 @@ def run(args: argparse.Namespace) -> int:
     summary = run_cone_bench(args.tables, args.out, settings)
     print(format_table(summary))
     print(f"wrote {', '.join(summary['outputs'])} to {args.out}")
+    return 0
+
+
+def add_bench_kitti(subparsers) -> None:
+    p = subparsers.add_parser(
+        "kitti",
+        help="LiDAR (and camera) range error against KITTI object labels",
+        description="For every labelled object: ground truth = range from the cam0_rect "
+        "origin to the nearest point of its 3-D box, and its centre; our "
+        "estimate; the errors, per class and distance bin.",
+    )
+    p.add_argument("--kitti", type=Path, required=True, help="KITTI object folder")
+    p.add_argument("--frames", nargs="+", default=None, help="frame ids (default: all)")
+    add_box_source(p)
+    add_fusion_options(p)
+    p.add_argument(
+        "--camera-range",
+        choices=("mono", "stereo"),
+        default=None,
+        help="also estimate ranges from the camera alone and report them beside",
+    )
+    p.add_argument(
+        "--min-points",
+        type=int,
+        default=20,
+        help="score labels whose 3-D box holds at least this many points",
+    )
+    p.add_argument(
+        "--max-occlusion",
+        type=int,
+        default=1,
+        help="score labels up to this KITTI occlusion level (0-3)",
+    )
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=run_bench_kitti)
+
+
+def run_bench_kitti(args) -> int:
+    from lidarcam.bench.kitti import (
+        KittiBenchSettings,
+        format_table,
+        run_kitti_bench,
+        write_bench_outputs,
+    )
+    from lidarcam.errors import ConfigError
+
+    if args.boxes not in (None, "labels"):
+        raise ConfigError("bench kitti: --boxes must be 'labels' (or use --model)")
+    detector = detector_from_args(args)
+    settings = KittiBenchSettings(
+        max_occlusion=args.max_occlusion,
+        min_points=args.min_points,
+        fusion=fusion_settings_from_args(args),
+    )
+    camera_range = None
+    if args.camera_range:
+        from lidarcam.fusion.camera_range import kitti_camera_range_source
+
+        camera_range = kitti_camera_range_source(args.camera_range)
+    bench = run_kitti_bench(
+        args.kitti,
+        detector if detector is not None else "labels",
+        args.frames,
+        settings,
+        camera_range,
+    )
+    paths = write_bench_outputs(bench, args.out)
+    summary = bench["summary"]
+    print(
+        f"{summary['n_evaluated']} scored objects of {summary['n_labels']} labels, "
+        f"{len(summary['frames'])} frames"
+    )
+    for bad in summary["bad_frames"]:
+        print(f"  skipped frame {bad['frame']}: {bad['reason']}")
+    if "detection" in summary:
+        det = summary["detection"]
+
+        def fmt(v):
+            return "-" if v is None else f"{v:.3f}"
+
+        print(
+            f"detection: recall {fmt(det['recall'])}, precision {fmt(det['precision'])} "
+            f"(IoU 0.5; tp {det['tp']}, fp {det['fp']}, fn {det['fn']})"
+        )
+    print("LiDAR:")
+    print(format_table(summary, "lidar"))
+    if "camera" in summary:
+        print(f"camera ({args.camera_range}):")
+        print(format_table(summary, "camera"))
+    print("wrote " + ", ".join(str(p) for p in paths))
     return 0

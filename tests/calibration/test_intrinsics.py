@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from test_image_board import (
+from board_images import (
     ACFR_BOARD,
     board_pose,
     fisheye_camera,

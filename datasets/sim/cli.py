@@ -19,7 +19,7 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def add_simulate(subparsers) -> None:
-    from lidarcam.datasets.lidar_models import LIDAR_MODELS
+    from lidarcam.datasets.sim.lidar_models import LIDAR_MODELS
 
     p = subparsers.add_parser(
         "simulate",
@@ -110,8 +110,8 @@ def add_simulate(subparsers) -> None:
 
 
 def run_simulate(args) -> int:
-    from lidarcam.calibration.board import Board
-    from lidarcam.datasets.simulator import ACFR_BOARD, simulate_captures
+    from lidarcam.board import Board
+    from lidarcam.datasets.sim.simulator import ACFR_BOARD, simulate_captures
 
     if args.settings:
         settings = settings_from_file(args.settings)
@@ -134,7 +134,7 @@ def run_simulate(args) -> int:
 
 def settings_from_file(path):
     """SimSettings from a ``simulation.yaml`` (or a plain mapping of settings)."""
-    from lidarcam.datasets.simulator import SimSettings
+    from lidarcam.datasets.sim.simulator import SimSettings
     from lidarcam.errors import ConfigError
     from lidarcam.io import read_yaml
 
@@ -167,7 +167,7 @@ def extrinsic_from_file(path) -> tuple[tuple[float, ...], ...]:
 
 
 def settings_from_args(args, board):
-    from lidarcam.datasets.simulator import SimSettings
+    from lidarcam.datasets.sim.simulator import SimSettings
 
     T_cam_lidar = None
     if args.extrinsics:

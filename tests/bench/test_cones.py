@@ -8,10 +8,7 @@ import numpy as np
 import pytest
 from conftest import shared_path
 
-from lidarcam.cli import main
-from lidarcam.datasets.cones import read_cone_table, read_cone_tables
-from lidarcam.errors import ConfigError
-from lidarcam.fusion.cone_bench import (
+from lidarcam.bench.cones import (
     ConeBenchSettings,
     benchmark_cones,
     by_distance,
@@ -19,6 +16,9 @@ from lidarcam.fusion.cone_bench import (
     find_problems,
     run_cone_bench,
 )
+from lidarcam.cli import main
+from lidarcam.datasets.cones import read_cone_table, read_cone_tables
+from lidarcam.errors import ConfigError
 
 HEADER = "Cones,True x,True y,True Distance,Cam x,Cam y,Cam Distance,Cam Error"
 
@@ -267,7 +267,7 @@ def test_run_without_figures(tmp_path, rng):
 
 
 def test_theil_sen_ignores_a_wild_point(rng):
-    from lidarcam.fusion.cone_bench import theil_sen
+    from lidarcam.bench.cones import theil_sen
 
     x = np.linspace(1, 20, 3000)
     y = 0.3 * x - 1 + rng.normal(0, 0.05, x.size)

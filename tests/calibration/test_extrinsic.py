@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lidarcam.calibration.board import Board
+from lidarcam.board import Board
 from lidarcam.calibration.capture_errors import capture_error, leave_one_out, match_corners
 from lidarcam.calibration.extrinsic import (
     CaptureFeatures,

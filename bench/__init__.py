@@ -1,0 +1,1 @@
+"""lidarcam.bench: range-error benchmarks against ground truth (KITTI labels, cone tables)."""

@@ -1,0 +1,1 @@
+"""lidarcam.datasets.sim: the checkerboard-capture simulator (LiDAR models, scene, rendering)."""

@@ -29,7 +29,7 @@ def _bins(text: str) -> tuple[float, ...]:
 
 def add_bench_cones(subparsers) -> None:
     """Add the ``cones`` benchmark to the ``bench`` group's subparsers."""
-    from lidarcam.bench.cones import ConeBenchSettings
+    from lidarcam.bench.cone_settings import ConeBenchSettings
 
     d = ConeBenchSettings()
     p = subparsers.add_parser(
@@ -76,49 +76,10 @@ def add_bench_cones(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def format_table(summary: dict) -> str:
-    """The short aligned text table the command prints (one line per sensor + findings)."""
-    head = ("sensor", "n", "mean|e|", "median", "rmse", "max", "bias", "slope/m", "pos mean")
-    rows = []
-    for name, s in summary["sensors"].items():
-        pos = s["position_error_m"]["mean"]
-
-        def f(v, fmt=".3f"):
-            return "-" if v is None else format(v, fmt)
-
-        rows.append((
-            name, str(s["n"]), f(s["mean_abs_error_m"]), f(s["median_abs_error_m"]),
-            f(s["rmse_m"]), f(s["max_abs_error_m"]), f(s["bias_m"], "+.3f"),
-            f(s["slope_per_m"], "+.3f"), f(pos),
-        ))  # fmt: skip
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    lines = [
-        "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
-        for r in [head, *rows]
-    ]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    lines.append("(metres; error = measured - true distance; pos = 2-D position error)")
-    lines.append("mean |error| by true distance, best first:")
-    for b in summary.get("best_by_distance", []):
-        span = f"{b['min_m']:g}-{b['max_m']:g} m" if b["max_m"] is not None else (
-            f">= {b['min_m']:g} m"
-        )  # fmt: skip
-        ranking = "  ".join(
-            f"{r['sensor']} {r['mean_abs_error_m']:.3f} (n={r['n']})" for r in b["ranking"]
-        )
-        lines.append(f"  {span:>9}: {ranking or 'no rows'}")
-    findings = summary["findings"]
-    lines.append(f"findings: {len(findings)}")
-    for item in findings:
-        who = item["sensor"] or "all sensors"
-        rows_text = ", ".join(item["rows"][:6]) + (" ..." if len(item["rows"]) > 6 else "")
-        lines.append(f"  {item['kind']} [{who}] {rows_text}")
-        lines.append(f"      {item['detail']}")
-    return "\n".join(lines)
-
-
 def run(args: argparse.Namespace) -> int:
-    from lidarcam.bench.cones import ConeBenchSettings, run_cone_bench
+    """``lidarcam bench cones``: run the benchmark, write its files, print the table."""
+    from lidarcam.bench.cone_settings import ConeBenchSettings
+    from lidarcam.bench.cones import format_table, run_cone_bench
 
     try:
         settings = ConeBenchSettings(
@@ -137,6 +98,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_bench_kitti(subparsers) -> None:
+    """Add the ``kitti`` benchmark to the ``bench`` group's subparsers."""
+    from lidarcam.bench.kitti import KittiBenchSettings
+
+    d = KittiBenchSettings()
     p = subparsers.add_parser(
         "kitti",
         help="LiDAR (and camera) range error against KITTI object labels",
@@ -157,13 +122,13 @@ def add_bench_kitti(subparsers) -> None:
     p.add_argument(
         "--min-points",
         type=int,
-        default=20,
+        default=d.min_points,
         help="score labels whose 3-D box holds at least this many points",
     )
     p.add_argument(
         "--max-occlusion",
         type=int,
-        default=1,
+        default=d.max_occlusion,
         help="score labels up to this KITTI occlusion level (0-3)",
     )
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -171,13 +136,13 @@ def add_bench_kitti(subparsers) -> None:
 
 
 def run_bench_kitti(args) -> int:
+    """``lidarcam bench kitti``: run the benchmark, write its files, print the tables."""
     from lidarcam.bench.kitti import (
         KittiBenchSettings,
         format_table,
         run_kitti_bench,
         write_bench_outputs,
     )
-    from lidarcam.errors import ConfigError
 
     if args.boxes not in (None, "labels"):
         raise ConfigError("bench kitti: --boxes must be 'labels' (or use --model)")

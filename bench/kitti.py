@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lidarcam.bench.summary import DISTANCE_BINS_M, grouped_statistics, range_error_summary
 from lidarcam.datasets.kitti import KittiLabel, KittiObject
 from lidarcam.errors import DataError, LidarcamError
 from lidarcam.fusion.associate import FusionSettings
@@ -23,7 +24,6 @@ from lidarcam.geometry import transform_points
 
 log = logging.getLogger(__name__)
 
-DISTANCE_BINS_M = ((0.0, 10.0), (10.0, 20.0), (20.0, 40.0), (40.0, np.inf))
 EVAL_CLASSES = ("Car", "Van", "Pedestrian", "Cyclist")
 
 
@@ -44,10 +44,6 @@ class KittiBenchSettings:
     fusion: FusionSettings = field(default_factory=FusionSettings)
 
 
-def bin_name(lo: float, hi: float) -> str:
-    return f"{lo:g}-{hi:g}" if np.isfinite(hi) else f"{lo:g}+"
-
-
 def points_in_label_box(points_cam0rect: np.ndarray, label: KittiLabel) -> int:
     """Number of (N, 3) cam0_rect points inside a label's 3-D box."""
     c, s = np.cos(label.rotation_y), np.sin(label.rotation_y)
@@ -61,40 +57,6 @@ def points_in_label_box(points_cam0rect: np.ndarray, label: KittiLabel) -> int:
         & (local[:, 1] >= -h)
     )
     return int(inside.sum())
-
-
-def error_stats(rows: list[dict], prefix: str = "") -> dict:
-    """n, share without estimate, median/p90 |distance error|, median centre error."""
-    n = len(rows)
-    d_err = np.array(
-        [
-            abs(r[f"{prefix}distance_error_m"])
-            for r in rows
-            if r.get(f"{prefix}distance_error_m") is not None
-        ]
-    )
-    c_err = np.array(
-        [r[f"{prefix}center_error_m"] for r in rows if r.get(f"{prefix}center_error_m") is not None]
-    )
-    return {
-        "n": n,
-        "share_without_estimate": round(1 - d_err.size / n, 4) if n else None,
-        "median_abs_distance_error_m": float(np.median(d_err)) if d_err.size else None,
-        "p90_abs_distance_error_m": float(np.percentile(d_err, 90)) if d_err.size else None,
-        "median_center_error_m": float(np.median(c_err)) if c_err.size else None,
-    }
-
-
-def grouped_stats(rows: list[dict], prefix: str = "") -> dict:
-    by_class = {
-        c: error_stats([r for r in rows if r["class"] == c], prefix)
-        for c in sorted({r["class"] for r in rows})
-    }
-    by_bin = {}
-    for lo, hi in DISTANCE_BINS_M:
-        sel = [r for r in rows if lo <= r["true_distance_m"] < hi]
-        by_bin[bin_name(lo, hi)] = error_stats(sel, prefix)
-    return {"all": error_stats(rows, prefix), "by_class": by_class, "by_distance": by_bin}
 
 
 def _object_row(frame: str, label: KittiLabel, n_gt: int, est, settings) -> dict:
@@ -185,10 +147,12 @@ def run_kitti_bench(
         "settings": asdict(settings),
         "n_labels": len(rows),
         "n_evaluated": len(scored),
-        "lidar": grouped_stats(scored),
+        "lidar": grouped_statistics(scored),
     }
     if camera_range is not None:
-        summary["camera"] = grouped_stats(scored, "camera_")
+        summary["camera"] = grouped_statistics(
+            scored, lambda rows: range_error_summary(rows, "camera_")
+        )
     if not isinstance(boxes, str):
         tp, fp, fn = (detection_counts[k] for k in ("tp", "fp", "fn"))
         summary["detection"] = {

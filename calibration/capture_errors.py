@@ -1,5 +1,5 @@
-"""Per-capture calibration errors as MATLAB's Lidar Camera Calibrator defines them, and the
-same errors on captures left out of the fit (leave-one-out).
+"""Per-capture calibration errors as MATLAB's Lidar Camera Calibrator defines them (the same
+errors on captures left out of the fit: :mod:`.uncertainty`).
 
 For one capture and an extrinsic ``T_cam_lidar``:
 
@@ -16,7 +16,6 @@ cyclic order (either direction) that brings them closest.
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -26,8 +25,6 @@ from lidarcam.camera import CameraModel
 from lidarcam.geometry import transform_points
 
 from .features import ImageBoard, LidarBoard
-
-log = logging.getLogger(__name__)
 
 # the 8 orderings of a quadrilateral's corners that keep their cyclic order (4 starts x 2 ways)
 CORNER_ORDERS = np.array(
@@ -88,37 +85,4 @@ def mean_errors(errors: Sequence[CaptureError]) -> dict[str, float | None]:
         vals = np.array([getattr(e, key) for e in errors], dtype=np.float64)
         vals = vals[np.isfinite(vals)]
         out[key] = float(vals.mean()) if vals.size else None
-    return out
-
-
-def leave_one_out(
-    captures: Sequence,
-    used: Sequence[int],
-    T_cam_lidar: np.ndarray,
-    camera: CameraModel,
-    board,
-    settings=None,
-    sigmas: dict | None = None,
-) -> dict[int, CaptureError]:
-    """Errors of each used capture under an extrinsic fitted without it.
-
-    Each refit starts from the full solution ``T_cam_lidar`` and keeps the full fit's
-    residual weights (``sigmas``): Gauss-Newton steps without the capture's residuals, see
-    :func:`~lidarcam.calibration.extrinsic.leave_one_out_transforms`.
-
-    Args:
-        captures: the ``extrinsic.CaptureFeatures`` of every capture.
-        used: indices (into ``captures``) of the captures the full fit used.
-    Returns:
-        {capture index: CaptureError under the leave-one-out extrinsic}.
-    """
-    from .extrinsic import leave_one_out_transforms
-
-    out: dict[int, CaptureError] = {}
-    if len(used) < 4:  # leaving one out would leave fewer than 3 boards
-        return out
-    fitted = [captures[j] for j in used]
-    transforms = leave_one_out_transforms(fitted, T_cam_lidar, camera, board, settings, sigmas)
-    for i, T_loo in zip(used, transforms):
-        out[i] = capture_error(T_loo, captures[i].image, captures[i].lidar, camera)
     return out

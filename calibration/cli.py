@@ -76,7 +76,8 @@ def run_calibrate(args) -> int:
 
     from lidarcam.errors import ConfigError
 
-    from .pipeline import CalibrationSettings, calibrate
+    from .pipeline import calibrate
+    from .settings import CalibrationSettings
 
     images, clouds, camera, board = args.images, args.clouds, args.camera, args.board
     if args.folder is not None:
@@ -126,15 +127,15 @@ def run_calibrate(args) -> int:
         settings = replace(settings, lidar=replace(lidar, beam_divergence_rad=args.beam_divergence))
     result = calibrate(images, clouds, camera, board, args.out, settings)
     rep = result.report
-    mean = rep["mean"]
+    mean = rep.mean
 
     def fmt(v, mult=1.0, unit=""):
         return "n/a" if v is None else f"{v * mult:.2f}{unit}"
 
-    print(f"used {rep['n_used']} of {rep['n_captures']} captures")
-    for row in rep["captures"]:
-        if not row["used"]:
-            print(f"  {row['id']}: not used: {row['reason']}")
+    print(f"used {rep.n_used} of {rep.n_captures} captures")
+    for row in rep.captures:
+        if not row.used:
+            print(f"  {row.id}: not used: {row.reason}")
     print(
         "mean errors (used): translation "
         f"{fmt(mean['translation_error_m'], 100, ' cm')}, rotation "
@@ -142,14 +143,14 @@ def run_calibrate(args) -> int:
         f"{fmt(mean['reprojection_error_px'], 1, ' px')}; leave-one-out reprojection "
         f"{fmt(mean['loo_reprojection_error_px'], 1, ' px')}"
     )
-    std = rep["std"]
+    std = rep.std
     print(
-        f"std ({rep['covariance_method']}): rotation ["
+        f"std ({rep.covariance_method}): rotation ["
         + ", ".join(f"{v:.3f}" for v in std["rotation_deg"])
         + "] deg, "
         "translation [" + ", ".join(f"{v * 100:.2f}" for v in std["translation_m"]) + "] cm"
     )
-    rings = rep.get("lidar_ring_corrections")
+    rings = rep.lidar_ring_corrections
     if rings:
         print(
             f"LiDAR ring range corrections ({len(rings['ring'])} rings, in extrinsics.yaml): "
@@ -158,7 +159,7 @@ def run_calibrate(args) -> int:
             )
             + " mm"
         )
-    for w in rep["warnings"]:
+    for w in rep.warnings:
         print(f"warning: {w}")
     print(f"wrote {args.out / 'extrinsics.yaml'} and {args.out / 'report.json'}")
     return 0

@@ -7,7 +7,8 @@ the board points, plane, rectangle corners and scan-line edge points in the LiDA
 unknown is ``T_cam_lidar``; parameters are a left rotation perturbation and a translation,
 ``R = exp([w]x) R0``, ``t = t0 + dt`` (rx, ry, rz in rad about the camera axes; tx, ty, tz in m).
 
-Residuals (each divided by its sigma, so they are unit-less and comparable):
+Residuals (each divided by its sigma, so they are unit-less and comparable; the kernel
+shared with the joint refinement and the leave-one-out refits is :mod:`.residuals`):
 
 - plane: n_c . (R p + t) - d_c for every LiDAR board point p (m), sigma ``point_sigma_m``;
 - edge: distance of each scan-line end point, moved into the board frame, to the board
@@ -33,96 +34,40 @@ robust-weighted residuals at the solution (central differences) and
 ``s^2 = sum(rho) / (m - 6)`` the reduced chi-square of the fit; order (rx, ry, rz, tx, ty,
 tz), units rad and m; rotation as the left perturbation above (about the camera frame's
 axes). For the joint fit, the extrinsic's 6x6 block of the same expression over all
-6 + 6n parameters (board poses marginalised).
+6 + 6n parameters (board poses marginalised). Leave-one-out refits and the jackknife
+covariance over them: :mod:`.uncertainty`.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
-from lidarcam.board import Board, box_sdf
+from lidarcam.board import Board
 from lidarcam.camera import CameraModel
-from lidarcam.errors import CalibrationError, ConfigError
-from lidarcam.geometry import check_transform, invert_transform, make_transform, transform_points
+from lidarcam.errors import CalibrationError
+from lidarcam.geometry import check_transform, make_transform
 
-from .capture_errors import CaptureError, capture_error, match_corners
-from .features import ImageBoard, LidarBoard
+from .capture_errors import CaptureError, capture_error
+from .features import CaptureFeatures
+from .joint import refine_joint
+from .residuals import (
+    build_problem,
+    initial_sigmas,
+    loss_rho,
+    loss_weights,
+    pose_from_params,
+    raw_residuals,
+    whiten,
+    whitened_jacobian,
+)
+from .settings import SolverSettings
 
 log = logging.getLogger(__name__)
-
-TERMS = ("plane", "edge", "corner", "pixel")
-
-
-@dataclass(frozen=True)
-class SolverSettings:
-    """Weights, loss and rejection thresholds of the extrinsic solve (defaults in one place).
-
-    Attributes:
-        point_sigma_m, edge_sigma_m, corner_sigma_m, pixel_sigma_px: initial residual sigmas
-            and (x ``sigma_floor_fraction``) the floors of the re-estimated ones.
-        use_edges, use_corners, use_pixels: include those terms (plane is always in).
-        loss, f_scale: ``scipy.optimize.least_squares`` robust loss and its scale in sigmas.
-        max_points_per_capture: LiDAR board points per capture used in the plane term
-            (evenly subsampled beyond it, for speed).
-        reestimate_sigmas: solve twice, re-estimating the sigmas from the first residuals.
-        reject_outliers, reject_k_mad: reject captures whose error exceeds
-            median + k * 1.4826 * MAD of the others (and the absolute floors below).
-        reject_floor_*: errors below these never reject a capture.
-        max_reject_fraction: at most this fraction of the captures is rejected.
-        min_captures: fewer usable captures raise CalibrationError.
-        diversity_min: warn when the boards' normals spread less than this (smallest singular
-            value of the stacked unit normals / sqrt(n); ~ sine of the typical tilt).
-        joint: after rejection, refine the extrinsic together with every board pose from the
-            image corners and the LiDAR terms (:func:`.joint.refine_joint`; ~1.5 s more for 40
-            captures; better where PnP's depth/tilt is the limit, e.g. boards far away).
-    """
-
-    point_sigma_m: float = 0.02
-    edge_sigma_m: float = 0.03
-    corner_sigma_m: float = 0.05
-    pixel_sigma_px: float = 20.0
-    sigma_floor_fraction: float = 0.1
-    use_edges: bool = True
-    use_corners: bool = True
-    use_pixels: bool = False
-    loss: str = "huber"
-    f_scale: float = 2.5
-    max_points_per_capture: int = 500
-    reestimate_sigmas: bool = True
-    reject_outliers: bool = True
-    reject_k_mad: float = 4.0
-    reject_floor_translation_m: float = 0.05
-    reject_floor_rotation_deg: float = 2.0
-    reject_floor_reprojection_px: float = 10.0
-    reject_floor_plane_rms_m: float = 0.03
-    max_reject_fraction: float = 0.4
-    min_captures: int = 3
-    diversity_min: float = 0.1
-    joint: bool = True
-
-    def __post_init__(self):
-        for name in ("point_sigma_m", "edge_sigma_m", "corner_sigma_m", "pixel_sigma_px"):
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"solver: {name} must be positive")
-        if self.loss not in ("linear", "huber", "soft_l1", "cauchy", "arctan"):
-            raise ConfigError(f"solver: unknown loss {self.loss!r}")
-        if self.min_captures < 3:
-            raise ConfigError("solver: min_captures must be >= 3 (3 non-parallel boards)")
-
-
-@dataclass
-class CaptureFeatures:
-    """One capture's features from both sensors, with its id for reports."""
-
-    id: str
-    image: ImageBoard
-    lidar: LidarBoard
 
 
 @dataclass
@@ -153,7 +98,8 @@ class ExtrinsicResult:
     T_initial: np.ndarray | None = None
     n_residuals: int = 0
     reduced_chi2: float = float("nan")
-    loo_transforms: object = None  # joint fit: callable -> leave-one-out T per used capture
+    # joint fit: () -> the leave-one-out T_cam_lidar of every used capture (in ``used`` order)
+    loo_transforms: Callable[[], list[np.ndarray]] | None = None
     ring_corrections_m: dict[int, float] | None = None  # set by the pipeline's ring stage
     ring_std_m: dict[int, float] | None = None
 
@@ -231,161 +177,14 @@ def diversity_warning(captures: Sequence[CaptureFeatures], minimum: float) -> st
 
 
 # --------------------------------------------------------------------------- refinement
-@dataclass
-class _Problem:
-    """Arrays of all captures, stacked for vectorised residuals."""
-
-    pts: np.ndarray  # (P, 3) LiDAR board points
-    pts_n: np.ndarray  # (P, 3) camera-frame plane normal of each point's capture
-    pts_d: np.ndarray  # (P,) plane offset
-    edge: np.ndarray  # (E, 3) edge points (LiDAR)
-    edge_R: np.ndarray  # (E, 3, 3) R_board_cam of each edge point's capture
-    edge_t: np.ndarray  # (E, 3)
-    half: np.ndarray  # (2,) board half sizes
-    centre: np.ndarray  # (2,) board centre in the board frame (xy)
-    corners_l: np.ndarray  # (C, 3) LiDAR corners
-    corners_c: np.ndarray  # (C, 3) matched camera corners
-    corners_uv: np.ndarray  # (C, 2) pixels of the camera corners
-    capture_of: dict[str, np.ndarray]  # per term: capture index of every residual row block
-
-
-def _subsample(n: int, at_most: int) -> np.ndarray:
-    """Indices of ``at_most`` evenly spread rows of ``n`` (all of them when fewer)."""
-    if n <= at_most:
-        return np.arange(n)
-    return np.linspace(0, n - 1, at_most).astype(int)
-
-
-def _build(captures, T0, board: Board, camera: CameraModel, s: SolverSettings) -> _Problem:
-    pts, pn, pd, pcap = [], [], [], []
-    edge, eR, et, ecap = [], [], [], []
-    cl, cc, ccap = [], [], []
-    for k, cap in enumerate(captures):
-        im, li = cap.image, cap.lidar
-        p = np.asarray(li.points, dtype=np.float64).reshape(-1, 3)
-        if p.shape[0] == 0:  # features only (no points): centre and corners as plane points
-            p = np.vstack([li.center_lidar, li.corners_lidar])
-        p = p[_subsample(p.shape[0], s.max_points_per_capture)]
-        pts.append(p)
-        pn.append(np.tile(im.normal_cam, (p.shape[0], 1)))
-        pd.append(np.full(p.shape[0], im.plane_offset_m))
-        pcap.append(np.full(p.shape[0], k))
-        T_board_cam = invert_transform(im.T_cam_board)
-        e = np.asarray(li.edge_points, dtype=np.float64).reshape(-1, 3)
-        if s.use_edges and e.shape[0]:
-            edge.append(e)
-            eR.append(np.tile(T_board_cam[:3, :3], (e.shape[0], 1, 1)))
-            et.append(np.tile(T_board_cam[:3, 3], (e.shape[0], 1)))
-            ecap.append(np.full(e.shape[0], k))
-        corners = np.asarray(li.corners_lidar, dtype=np.float64)
-        if corners.shape == (4, 3) and np.isfinite(corners).all():
-            matched = match_corners(transform_points(T0, corners), im.corners_cam)
-            # keep LiDAR corners in LiDAR frame, in the matched order
-            order = [
-                int(np.argmin(np.linalg.norm(transform_points(T0, corners) - m, axis=1)))
-                for m in matched
-            ]
-            cl.append(corners[order])
-            cc.append(im.corners_cam)
-            ccap.append(np.full(4, k))
-    empty3 = np.zeros((0, 3))
-    uv = np.zeros((0, 2))
-    corners_c = np.vstack(cc) if cc else empty3
-    if corners_c.shape[0] and camera is not None:
-        uv, _ = camera.project(corners_c)
-    return _Problem(
-        pts=np.vstack(pts),
-        pts_n=np.vstack(pn),
-        pts_d=np.concatenate(pd),
-        edge=np.vstack(edge) if edge else empty3,
-        edge_R=np.concatenate(eR) if eR else np.zeros((0, 3, 3)),
-        edge_t=np.vstack(et) if et else empty3,
-        half=np.array(board.board_size_m) / 2,
-        centre=board.board_center[:2],
-        corners_l=np.vstack(cl) if cl else empty3,
-        corners_c=corners_c,
-        corners_uv=uv,
-        capture_of={
-            "plane": np.concatenate(pcap),
-            "edge": np.concatenate(ecap) if ecap else np.zeros(0, int),
-            "corner": np.concatenate(ccap) if ccap else np.zeros(0, int),
-        },
-    )
-
-
-def _pose(x: np.ndarray, T0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    R = Rotation.from_rotvec(x[:3]).as_matrix() @ T0[:3, :3]
-    return R, T0[:3, 3] + x[3:6]
-
-
-def _raw_residuals(x, T0, prob: _Problem, camera: CameraModel, s: SolverSettings) -> dict:
-    """Residuals per term in their own units (m or px), before weighting."""
-    R, t = _pose(x, T0)
-    out = {}
-    p_cam = prob.pts @ R.T + t
-    out["plane"] = np.einsum("ij,ij->i", p_cam, prob.pts_n) - prob.pts_d
-    if s.use_edges and prob.edge.shape[0]:
-        e_cam = prob.edge @ R.T + t
-        q = np.einsum("nij,nj->ni", prob.edge_R, e_cam) + prob.edge_t
-        out["edge"] = box_sdf(q[:, :2] - prob.centre, prob.half)
-    if prob.corners_l.shape[0]:
-        c_cam = prob.corners_l @ R.T + t
-        if s.use_corners:
-            out["corner"] = (c_cam - prob.corners_c).ravel()
-        if s.use_pixels:
-            uv, ok = camera.project(c_cam)
-            r = uv - prob.corners_uv
-            r[~np.isfinite(r)] = 1e3  # behind the camera: a large, finite residual
-            out["pixel"] = r.ravel()
-    return out
-
-
-def _whiten(raw: dict, sigmas: dict) -> np.ndarray:
-    return np.concatenate([raw[k] / sigmas[k] for k in TERMS if k in raw])
-
-
-def _loss_weights(z: np.ndarray, loss: str) -> np.ndarray:
-    """rho'(z) for scipy's losses, z = (r / f_scale)^2."""
-    if loss == "linear":
-        return np.ones_like(z)
-    if loss == "huber":
-        return np.where(z <= 1, 1.0, 1.0 / np.sqrt(np.maximum(z, 1e-300)))
-    if loss == "soft_l1":
-        return 1.0 / np.sqrt(1 + z)
-    if loss == "cauchy":
-        return 1.0 / (1 + z)
-    return 1.0 / (1 + z**2)  # arctan
-
-
-def _loss_rho(z: np.ndarray, loss: str) -> np.ndarray:
-    if loss == "linear":
-        return z
-    if loss == "huber":
-        return np.where(z <= 1, z, 2 * np.sqrt(z) - 1)
-    if loss == "soft_l1":
-        return 2 * (np.sqrt(1 + z) - 1)
-    if loss == "cauchy":
-        return np.log1p(z)
-    return np.arctan(z)
-
-
 def _covariance(T, prob, camera, s, sigmas) -> tuple[np.ndarray, float, int]:
     """(6, 6) covariance at T (see module docstring), reduced chi-square, residual count."""
-    zero = np.zeros(6)
-    r0 = _whiten(_raw_residuals(zero, T, prob, camera, s), sigmas)
-    J = np.empty((r0.size, 6))
-    for j in range(6):
-        h = 1e-6
-        dx = np.zeros(6)
-        dx[j] = h
-        rp = _whiten(_raw_residuals(dx, T, prob, camera, s), sigmas)
-        rm = _whiten(_raw_residuals(-dx, T, prob, camera, s), sigmas)
-        J[:, j] = (rp - rm) / (2 * h)
+    _, r0, J = whitened_jacobian(T, prob, camera, s, sigmas)
     z = (r0 / s.f_scale) ** 2
-    w = np.sqrt(_loss_weights(z, s.loss))
+    w = np.sqrt(loss_weights(z, s.loss))
     Jw = J * w[:, None]
     dof = max(r0.size - 6, 1)
-    chi2 = float(s.f_scale**2 * _loss_rho(z, s.loss).sum() / dof)
+    chi2 = float(s.f_scale**2 * loss_rho(z, s.loss).sum() / dof)
     try:
         cov = np.linalg.inv(Jw.T @ Jw) * chi2
     except np.linalg.LinAlgError:
@@ -394,10 +193,10 @@ def _covariance(T, prob, camera, s, sigmas) -> tuple[np.ndarray, float, int]:
 
 
 def _solve_once(captures, T0, camera, board, s, sigmas, max_nfev) -> np.ndarray:
-    prob = _build(captures, T0, board, camera, s)
+    prob = build_problem(captures, T0, board, camera, s)
 
     def fun(x):
-        return _whiten(_raw_residuals(x, T0, prob, camera, s), sigmas)
+        return whiten(raw_residuals(x, T0, prob, camera, s), sigmas)
 
     res = least_squares(
         fun,
@@ -410,19 +209,14 @@ def _solve_once(captures, T0, camera, board, s, sigmas, max_nfev) -> np.ndarray:
         xtol=1e-8,
         ftol=1e-8,
     )
-    R, t = _pose(res.x, T0)
+    R, t = pose_from_params(res.x, T0)
     return make_transform(R, t)
 
 
 def _reestimate(captures, T, camera, board, s, sigmas) -> dict:
-    prob = _build(captures, T, board, camera, s)
-    raw = _raw_residuals(np.zeros(6), T, prob, camera, s)
-    base = {
-        "plane": s.point_sigma_m,
-        "edge": s.edge_sigma_m,
-        "corner": s.corner_sigma_m,
-        "pixel": s.pixel_sigma_px,
-    }
+    prob = build_problem(captures, T, board, camera, s)
+    raw = raw_residuals(np.zeros(6), T, prob, camera, s)
+    base = initial_sigmas(s)
     out = dict(sigmas)
     for k, r in raw.items():
         if r.size >= 6:
@@ -452,16 +246,7 @@ def refine_extrinsic(
     """
     s = settings or SolverSettings()
     T = check_transform(T_init, "T_init", tol=1e-4)
-    sig = (
-        dict(sigmas)
-        if sigmas
-        else {
-            "plane": s.point_sigma_m,
-            "edge": s.edge_sigma_m,
-            "corner": s.corner_sigma_m,
-            "pixel": s.pixel_sigma_px,
-        }
-    )
+    sig = dict(sigmas) if sigmas else initial_sigmas(s)
     if quick:
         T = _solve_once(captures, T, camera, board, s, sig, max_nfev=30)
         return T, {"sigmas": sig}
@@ -469,107 +254,9 @@ def refine_extrinsic(
     if s.reestimate_sigmas and not sigmas:
         sig = _reestimate(captures, T, camera, board, s, sig)
         T = _solve_once(captures, T, camera, board, s, sig, max_nfev=200)
-    prob = _build(captures, T, board, camera, s)
+    prob = build_problem(captures, T, board, camera, s)
     cov, chi2, m = _covariance(T, prob, camera, s, sig)
     return T, {"covariance": cov, "sigmas": sig, "reduced_chi2": chi2, "n_residuals": m}
-
-
-def _rows_capture(prob: _Problem, raw: dict) -> np.ndarray:
-    """Capture index of every whitened residual row (same order as :func:`_whiten`)."""
-    parts = []
-    for k in TERMS:
-        if k not in raw:
-            continue
-        cap = prob.capture_of["corner" if k == "pixel" else k]
-        parts.append(np.repeat(cap, raw[k].size // max(cap.size, 1)))
-    return np.concatenate(parts)
-
-
-def leave_one_out_transforms(
-    captures: Sequence[CaptureFeatures],
-    T_cam_lidar: np.ndarray,
-    camera: CameraModel,
-    board: Board,
-    settings: SolverSettings | None = None,
-    sigmas: dict | None = None,
-    steps: int = 2,
-) -> list[np.ndarray]:
-    """``T_cam_lidar`` refitted without each capture in turn (list aligned with captures).
-
-    Warm-started from the full solution: Gauss-Newton steps (``steps``) on the robust-
-    weighted, whitened problem with capture i's rows removed, the Jacobian of the full fit
-    reused (exact for a linear problem; the fit is nearly linear this close to the optimum).
-    """
-    s = settings or SolverSettings()
-    sig = sigmas or {
-        "plane": s.point_sigma_m,
-        "edge": s.edge_sigma_m,
-        "corner": s.corner_sigma_m,
-        "pixel": s.pixel_sigma_px,
-    }
-    prob = _build(captures, T_cam_lidar, board, camera, s)
-
-    def jac_res(T):
-        raw = _raw_residuals(np.zeros(6), T, prob, camera, s)
-        r0 = _whiten(raw, sig)
-        J = np.empty((r0.size, 6))
-        for j in range(6):
-            dx = np.zeros(6)
-            dx[j] = 1e-6
-            rp = _whiten(_raw_residuals(dx, T, prob, camera, s), sig)
-            rm = _whiten(_raw_residuals(-dx, T, prob, camera, s), sig)
-            J[:, j] = (rp - rm) / 2e-6
-        w = np.sqrt(_loss_weights((r0 / s.f_scale) ** 2, s.loss))
-        return J * w[:, None], r0 * w, _rows_capture(prob, raw)
-
-    Jw, rw, rows = jac_res(T_cam_lidar)
-    H = Jw.T @ Jw
-    g = Jw.T @ rw
-    out = []
-    for k in range(len(captures)):
-        m = rows == k
-        Hk = H - Jw[m].T @ Jw[m]
-        gk = g - Jw[m].T @ rw[m]
-        T = T_cam_lidar
-        for step in range(steps):
-            try:
-                dx = -np.linalg.solve(Hk, gk)
-            except np.linalg.LinAlgError:
-                break
-            R, t = _pose(dx, T)
-            T = make_transform(R, t)
-            if step + 1 < steps:  # re-linearise this capture's removal at the new point
-                raw = _raw_residuals(np.zeros(6), T, prob, camera, s)
-                r0 = _whiten(raw, sig)
-                w = np.sqrt(_loss_weights((r0 / s.f_scale) ** 2, s.loss))
-                keep = ~m
-                # Jacobian kept from the full fit; only the residuals are updated
-                gk = Jw[keep].T @ (r0 * w)[keep]
-        out.append(T)
-    return out
-
-
-def jackknife_covariance(T_cam_lidar: np.ndarray, transforms: Sequence[np.ndarray]) -> np.ndarray:
-    """(6, 6) jackknife covariance of ``T_cam_lidar`` from its n leave-one-out refits:
-    ``(n - 1) / n * sum (x_i - mean)(x_i - mean)^T`` with x_i the refit as a perturbation of
-    ``T_cam_lidar`` (rotation vector of R_i R^T about the camera axes, rad; t_i - t, m), in
-    the order of :attr:`ExtrinsicResult.covariance`. Unlike the Jacobian's, it includes how
-    much the captures disagree with one another (not what they share: the intrinsics, the
-    LiDAR's common range offset)."""
-    n = len(transforms)
-    if n < 2:
-        raise ConfigError(f"jackknife: needs >= 2 leave-one-out fits, got {n}")
-    R = T_cam_lidar[:3, :3]
-    x = np.array(
-        [
-            np.r_[
-                Rotation.from_matrix(Ti[:3, :3] @ R.T).as_rotvec(), Ti[:3, 3] - T_cam_lidar[:3, 3]
-            ]
-            for Ti in transforms
-        ]
-    )
-    d = x - x.mean(axis=0)
-    return (n - 1) / n * d.T @ d
 
 
 def solve_planes_reference(
@@ -594,11 +281,11 @@ def solve_planes_reference(
     T0 = check_transform(T_init, "T_init", tol=1e-4)
 
     def fun(x):
-        R, t = _pose(x, T0)
+        R, t = pose_from_params(x, T0)
         return np.einsum("ij,ij->i", pts @ R.T + t, n) - d
 
     res = least_squares(fun, np.zeros(6), method="lm", xtol=1e-12, ftol=1e-12)
-    R, t = _pose(res.x, T0)
+    R, t = pose_from_params(res.x, T0)
     return make_transform(R, t)
 
 
@@ -685,8 +372,6 @@ def solve_extrinsic(
         # warm start from the current solution (the robust loss kept the outlier's pull small)
     loo_fn = None
     if s.joint:
-        from .joint import refine_joint
-
         T, info = refine_joint([captures[i] for i in active], T, camera, board, s, info["sigmas"])
         loo_fn = info["loo"]
     all_errors = {i: capture_error(T, c.image, c.lidar, camera) for i, c in enumerate(captures)}
@@ -711,8 +396,3 @@ def solve_extrinsic(
         reduced_chi2=info["reduced_chi2"],
         loo_transforms=loo_fn,
     )
-
-
-def with_settings(settings: SolverSettings, **changes) -> SolverSettings:
-    """A copy of the settings with some fields changed (validated)."""
-    return replace(settings, **changes)

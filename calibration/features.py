@@ -1,5 +1,7 @@
 """What each sensor measures of the board in one capture: the interface between the image
-side (``image_board``), the LiDAR side (``lidar_board``) and the solver (``extrinsic``).
+side (``image_board``), the LiDAR side (``lidar_board``) and the solver (``extrinsic``):
+:class:`ImageBoard`, :class:`LidarBoard`, both of one capture in :class:`CaptureFeatures`,
+and :class:`CaptureRejected` for a capture that shows no usable board.
 
 Normals point from the board towards the sensor that saw it (the camera, resp. the LiDAR).
 Outer corners follow :meth:`Board.outer_corner_points` order for the camera; for the LiDAR
@@ -11,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from lidarcam.errors import DataError
 
 
 @dataclass
@@ -73,11 +77,22 @@ class LidarBoard:
         return float(self.normal_lidar @ self.center_lidar)
 
 
-class CaptureRejected(Exception):
+@dataclass
+class CaptureFeatures:
+    """One capture's features from both sensors, with its id for reports."""
+
+    id: str
+    image: ImageBoard
+    lidar: LidarBoard
+
+
+class CaptureRejected(DataError):
     """One capture cannot be used; ``reason`` is the short text the report shows.
 
     Raised by the image and LiDAR board detectors; the pipeline catches it per capture, so a
-    bad capture is listed with its reason and never stops the batch.
+    bad capture is listed with its reason and never stops the batch. A :class:`DataError`
+    (the capture's data do not show a usable board): code that handles both must catch this
+    one first.
     """
 
     def __init__(self, reason: str):

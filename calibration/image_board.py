@@ -47,11 +47,10 @@ import cv2
 import numpy as np
 
 from lidarcam.board import Board
+from lidarcam.calibration.features import CaptureRejected, ImageBoard
 from lidarcam.camera import CameraModel
 from lidarcam.errors import DataError
 from lidarcam.geometry import make_transform, transform_points
-
-from .features import CaptureRejected, ImageBoard
 
 log = logging.getLogger(__name__)
 

@@ -166,7 +166,8 @@ def _settings_dict(settings: IntrinsicsSettings) -> dict:
     return asdict(settings)
 
 
-def _natural_key(path: Path) -> list:
+def natural_key(path: Path) -> list:
+    """Sort key of a file name with its digit runs as numbers (pose2 before pose10)."""
     return [int(p) if p.isdigit() else p.lower() for p in re.split(r"(\d+)", path.name)]
 
 
@@ -177,7 +178,7 @@ def list_images(folder: str | os.PathLike) -> list[Path]:
         raise DataError(f"{folder}: image folder not found")
     images = sorted(
         (p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES),
-        key=_natural_key,
+        key=natural_key,
     )
     if not images:
         raise DataError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)})")

@@ -63,7 +63,7 @@ def resolve_images(spec: str) -> list[Path]:
     """A directory (its images, natural order) or a glob pattern."""
     from lidarcam.errors import DataError
 
-    from .intrinsics import IMAGE_SUFFIXES, _natural_key, list_images
+    from .intrinsics import IMAGE_SUFFIXES, list_images, natural_key
 
     path = Path(spec)
     if path.is_dir():
@@ -76,7 +76,7 @@ def resolve_images(spec: str) -> list[Path]:
         ]
         if not found:
             raise DataError(f"{spec}: no images match")
-        return sorted(found, key=_natural_key)
+        return sorted(found, key=natural_key)
     raise DataError(f"{spec}: not a directory or a glob pattern")
 
 
@@ -84,6 +84,7 @@ def run_intrinsics(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from lidarcam.board import Board
+
     from .intrinsics import IntrinsicsSettings, calibrate_intrinsics, write_intrinsics
 
     board = Board.from_file(args.board)

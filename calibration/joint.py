@@ -2,7 +2,7 @@
 correction per LiDAR ring): the second stage of :func:`extrinsic.solve_extrinsic`.
 
 Unknowns: ``T_cam_lidar`` (a left rotation perturbation and a translation about ``T0``, as in
-:mod:`.extrinsic`), one pose per board (the same about its PnP pose), and per ring a range
+:mod:`.residuals`), one pose per board (the same about its PnP pose), and per ring a range
 correction. Residuals: the image's inner corners through each board pose (px), the LiDAR
 board points to each board's plane, the ring end points to its edges and the LiDAR
 rectangle corners to its corners (m, in the board's frame), and a prior on the corrections.
@@ -24,15 +24,11 @@ from lidarcam.camera import CameraModel
 from lidarcam.errors import ConfigError
 from lidarcam.geometry import check_transform, make_transform
 
-from .extrinsic import (
-    CaptureFeatures,
-    SolverSettings,
-    _build,
-    _loss_rho,
-    _loss_weights,
-    _pose,
-    _subsample,
-)
+from .features import CaptureFeatures
+from .residuals import build_problem, loss_weights, pose_from_params, subsample
+from .robust_lm import robust_lm
+from .settings import SolverSettings
+from .uncertainty import marginal_leave_one_out_transforms
 
 
 @dataclass
@@ -86,7 +82,7 @@ def _joint_rings(J: _Joint, captures, rings, s: SolverSettings, prior_m: float) 
     ``ring`` field)."""
     rows_per_capture = np.bincount(J.pcap, minlength=len(captures))
     point_rings = [  # features-only boards (no points) stand in with rows of no ring
-        np.asarray(r[0]).astype(int)[_subsample(len(c.lidar.points), s.max_points_per_capture)]
+        np.asarray(r[0]).astype(int)[subsample(len(c.lidar.points), s.max_points_per_capture)]
         if len(c.lidar.points)
         else np.full(rows_per_capture[k], -1)
         for k, (c, r) in enumerate(zip(captures, rings))
@@ -115,9 +111,9 @@ def _joint_rings(J: _Joint, captures, rings, s: SolverSettings, prior_m: float) 
 
 
 def _joint_build(captures, T0, board: Board, s: SolverSettings) -> _Joint:
-    prob = _build(captures, T0, board, None, replace(s, use_pixels=False))
+    prob = build_problem(captures, T0, board, None, replace(s, use_pixels=False))
     outer = board.outer_corner_points()
-    # _build matched the LiDAR corners to corners_cam, which follow outer_corner_points
+    # build_problem matched the LiDAR corners to corners_cam, which follow outer_corner_points
     corners_b = [outer for _ in np.unique(prob.capture_of["corner"])]
     n = len(captures)
     edge_cap = prob.capture_of["edge"]
@@ -170,7 +166,7 @@ def _inner_uv(J: _Joint, Rb: np.ndarray, tb: np.ndarray, camera: CameraModel) ->
 
 def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
     n = J.Rb0.shape[0]
-    R, t = _pose(x[:6], J.T0)
+    R, t = pose_from_params(x[:6], J.T0)
     xb = x[6 : 6 + 6 * n].reshape(n, 6)
     corr = x[6 + 6 * n :]
     pts, edge, corners_l = _corrected(J, corr)
@@ -229,7 +225,7 @@ def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
 
     n = J.Rb0.shape[0]
     nb = 6 + 6 * n
-    R, t = _pose(x[:6], J.T0)
+    R, t = pose_from_params(x[:6], J.T0)
     xb = x[6:nb].reshape(n, 6)
     corr = x[nb:]
     pts, edge, corners_l = _corrected(J, corr)
@@ -345,55 +341,6 @@ def _joint_rows(J: _Joint) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(caps), np.concatenate(dep)
 
 
-def _robust_lm(fun, jac, x0, loss: str, f_scale: float, max_iter: int = 60, tol: float = 1e-10):
-    """Levenberg-Marquardt on iteratively re-weighted residuals (robust ``loss`` at
-    ``f_scale``, scipy's definitions): minimises 0.5 f_scale^2 sum rho((r / f_scale)^2).
-
-    Made for the joint problem: a sparse Jacobian with a few hundred columns, whose normal
-    matrix is small and solved directly (scipy's sparse 'trf' takes inexact steps and
-    converges slowly along weakly determined directions such as a common range offset).
-
-    Returns:
-        (x, residuals at x, the loss-weighted Jacobian (sparse) at x, cost at x).
-    """
-    from scipy.sparse import diags
-
-    def cost_of(r):
-        return 0.5 * f_scale**2 * float(_loss_rho((r / f_scale) ** 2, loss).sum())
-
-    x = np.asarray(x0, dtype=np.float64).copy()
-    r = fun(x)
-    cost = cost_of(r)
-    lam = 1e-4
-    for _ in range(max_iter):
-        w = np.sqrt(_loss_weights((r / f_scale) ** 2, loss))
-        Jw = diags(w) @ jac(x)
-        H = (Jw.T @ Jw).toarray()
-        g = Jw.T @ (r * w)
-        d = np.maximum(np.diag(H), 1e-12)
-        improved = False
-        for _ in range(10):
-            try:
-                dx = -np.linalg.solve(H + lam * np.diag(d), g)
-            except np.linalg.LinAlgError:
-                lam *= 10
-                continue
-            r_new = fun(x + dx)
-            cost_new = cost_of(r_new)
-            if cost_new <= cost:
-                improved = True
-                break
-            lam *= 10
-        if not improved:
-            break
-        x, r, drop, cost = x + dx, r_new, cost - cost_new, cost_new
-        lam = max(lam / 10, 1e-9)
-        if drop <= tol * max(cost, 1e-300) or np.abs(dx).max() < 1e-12:
-            break
-    w = np.sqrt(_loss_weights((r / f_scale) ** 2, loss))
-    return x, r, (diags(w) @ jac(x)).tocsr(), cost
-
-
 def refine_joint(
     captures: Sequence[CaptureFeatures],
     T_init: np.ndarray,
@@ -429,8 +376,9 @@ def refine_joint(
         (T_cam_lidar (4, 4), info) with ``covariance``, ``sigmas``, ``reduced_chi2``,
         ``n_residuals``, ``T_cam_board`` (n, 4, 4) refined board poses, ``loo``: a
         function giving the leave-one-out extrinsics (Gauss-Newton steps, see
-        :func:`leave_one_out_transforms`), and with ``rings``, ``ring_corrections_m``
-        {ring id: metres to add to that ring's ranges} and ``ring_std_m`` {ring id: std}.
+        :func:`.uncertainty.marginal_leave_one_out_transforms`), and with ``rings``,
+        ``ring_corrections_m`` {ring id: metres to add to that ring's ranges} and
+        ``ring_std_m`` {ring id: std}.
     """
     s = settings or SolverSettings()
     T0 = check_transform(T_init, "T_init", tol=1e-4)
@@ -458,7 +406,7 @@ def refine_joint(
 
     x = np.zeros(6 + 6 * n + J.n_ring)
     for _ in range(2):  # solve, re-estimate the sigmas, solve again
-        x, f, Jw, cost = _robust_lm(
+        x, f, Jw, cost = robust_lm(
             lambda v, sg=sig: whiten(_joint_raw(v, J, camera), sg),
             lambda v, sg=sig: _joint_jac(v, J, camera, sg),
             x,
@@ -480,7 +428,7 @@ def refine_joint(
             )
             for k in sig
         }
-    R, t = _pose(x[:6], T0)
+    R, t = pose_from_params(x[:6], T0)
     T = make_transform(R, t)
     m, p = f.size, x.size
     chi2 = float(2 * cost / max(m - p, 1))
@@ -492,28 +440,11 @@ def refine_joint(
     cov = H_inv[:6, :6]
     Rb, tb = _board_poses(J, x[6 : 6 + 6 * n].reshape(n, 6))
     T_boards = np.stack([make_transform(Rb[i], tb[i]) for i in range(n)])
-    w = np.sqrt(_loss_weights((f / s.f_scale) ** 2, s.loss))
-    rw = f * w
+    w = np.sqrt(loss_weights((f / s.f_scale) ** 2, s.loss))
     caps, _ = _joint_rows(J)
 
     def loo() -> list[np.ndarray]:
-        out = []
-        g = Jw.T @ rw
-        for k in range(n):
-            rows = caps == k
-            keep = np.ones(p, bool)
-            keep[6 + 6 * k : 12 + 6 * k] = False
-            Jk = Jw[rows].toarray()[:, keep]
-            Hk = H[np.ix_(keep, keep)] - Jk.T @ Jk
-            gk = g[keep] - Jk.T @ rw[rows]
-            try:
-                dx = -np.linalg.solve(Hk, gk)
-            except np.linalg.LinAlgError:
-                out.append(T)
-                continue
-            Rk, tk = _pose(dx[:6], T)
-            out.append(make_transform(Rk, tk))
-        return out
+        return marginal_leave_one_out_transforms(T, Jw, f * w, H, caps, n)
 
     info = {
         "covariance": cov,

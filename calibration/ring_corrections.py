@@ -45,7 +45,7 @@ def board_rings(cloud: PointCloud, lidar) -> tuple[np.ndarray, np.ndarray]:
     return rings, rings[np.argmin(d2, axis=1)]
 
 
-def estimate(
+def estimate_ring_corrections(
     outcomes,
     used_ids: set[str],
     T_cam_lidar: np.ndarray,

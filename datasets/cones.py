@@ -2,314 +2,76 @@
 
 Three layouts are read (separator tab, comma or semicolon, detected from the header line):
 
-- **wide** (seed 002, appendix A): a name column, the truth ``True x`` / ``True y`` /
-  ``True Distance``, then per sensor ``<Sensor> x`` / ``<Sensor> y`` / ``<Sensor> Distance`` /
-  ``<Sensor> Error``. Any number of sensors, found by column prefix; the sensor name is the
-  prefix as written in the header (``Zed``, ``LiDAR``). Either the truth distance or both
-  truth coordinates must be present; a sensor needs a distance or both coordinates.
-- **pairs** (seed 002, appendix B): ``True Distance`` / ``Error (Calculated - True)`` column
-  pairs side by side, one sensor. The header names no sensor, so the sensor is named by the
-  caller (``pairs_sensor``, the CLI's ``--sensor``) or else by the file stem. The measured
-  distance is ``true + error`` (``true - error`` when the header says ``(True - Calculated)``).
-- **long** (the canonical CSV this module also writes): one measurement per line,
+- **wide**: a name column, the truth ``True x`` / ``True y`` / ``True Distance``, then per
+  sensor ``<Sensor> x`` / ``<Sensor> y`` / ``<Sensor> Distance`` / ``<Sensor> Error``. Any
+  number of sensors, found by column prefix; the sensor name is the prefix as written in the
+  header (``Zed``, ``LiDAR``). Either the truth distance or both truth coordinates must be
+  present; a sensor needs a distance or both coordinates.
+- **pairs**: ``True Distance`` / ``Error (Calculated - True)`` column pairs side by side
+  (columns of unequal length allowed), one sensor. The header names no sensor, so the
+  sensor is named by the caller (the ``pairs_sensor`` setting) or else by the file stem. The
+  measured distance is ``true + error`` (``true - error`` when the header says
+  ``(True - Calculated)``).
+- **long** (the canonical CSV that :func:`write_long_csv` writes): one measurement per line,
   ``cone,sensor,true_x,true_y,true_distance,x,y,distance[,table_error]``; ``table_error`` is
   the source table's own error column, copied as given (absolute or signed).
 
 Coordinates are metres in the sensor-plate frame of the table (x forward, y left assumed);
 distances are metres. Empty cells (or ``-``, ``NA``, ``n/a``, ``nan``) are missing values: a
 sensor with no values on a line did not see that cone. Trailing lines without any separator
-(notes such as ``Code link: ...`` under appendix B) are ignored and listed. Anything else
+(notes such as ``Code link: ...`` under the table) are ignored and listed. Anything else
 that is not a clean table is a :class:`DataError` naming the file, line and column.
+
+The record types and the long-CSV writer live in :mod:`lidarcam.datasets.cone_records`, the
+cell and header parsing in :mod:`lidarcam.datasets.cone_columns`; both are re-exported here.
 """
 
 from __future__ import annotations
 
-import csv
 import logging
 import os
-import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from lidarcam.datasets.cone_columns import (
+    NAME_HEADERS,
+    SEPARATORS,
+    TableCells,
+    detect_layout,
+    field_of,
+    is_truth,
+    pair_convention,
+)
+from lidarcam.datasets.cone_records import (
+    LONG_COLUMNS,
+    LONG_OPTIONAL,
+    RECORD_FIELDS,
+    ConeRecords,
+    ConeTable,
+    RecordBuilder,
+    long_csv_text,
+    measured_distance_m,
+    true_distance_m,
+    write_long_csv,
+)
 from lidarcam.errors import DataError
-from lidarcam.io import write_text_atomic
+
+__all__ = [
+    "LONG_COLUMNS",
+    "LONG_OPTIONAL",
+    "ConeRecords",
+    "ConeTable",
+    "long_csv_text",
+    "measured_distance_m",
+    "read_cone_table",
+    "read_cone_tables",
+    "true_distance_m",
+    "write_long_csv",
+]
 
 log = logging.getLogger(__name__)
-
-SEPARATORS = {"\t": "tab", ";": "semicolon", ",": "comma"}
-LONG_COLUMNS = ("cone", "sensor", "true_x", "true_y", "true_distance", "x", "y", "distance")
-LONG_OPTIONAL = ("table_error",)
-MISSING = {"", "-", "\u2014", "na", "n/a", "nan", "none", "null"}
-FIELDS = ("x", "y", "distance", "error")
-_FIELD_WORDS = {
-    "x": "x",
-    "y": "y",
-    "distance": "distance",
-    "dist": "distance",
-    "range": "distance",
-    "error": "error",
-    "err": "error",
-}
-_NAME_HEADERS = ("cone", "cones", "name", "names", "id", "label")
-_TRUTH_WORDS = ("true", "truth", "actual", "ground truth", "reference", "tape")
-_UNIT = re.compile(r"\s*[\(\[]\s*m\s*[\)\]]\s*$", re.IGNORECASE)
-_COLUMN = re.compile(r"^(?P<prefix>.*?)[\s_]+(?P<field>x|y|distance|dist|range|error|err)$", re.I)
-_PAIR_ERROR = re.compile(r"^error\b\s*(?:\((?P<expr>[^)]*)\))?\s*$", re.IGNORECASE)
-_DECIMAL_COMMA = re.compile(r"^[+-]?\d+,\d+$")
-
-
-@dataclass(frozen=True)
-class ConeRecords:
-    """M measurements (one cone as reported by one sensor), in file order.
-
-    All float arrays are float64 of shape (M,), metres, NaN where the table has no value.
-    ``true_distance_m`` and ``distance_m`` are the table's distance columns as given (for a
-    pairs table ``distance_m`` is ``true + error``); :func:`measured_distance_m` and
-    :func:`true_distance_m` fall back to ``hypot(x, y)`` where the column is absent.
-
-    Attributes:
-        cone: (M,) cone names (``line N pair K`` for pairs tables, which have none).
-        sensor: (M,) sensor names as in the header.
-        row: (M,) int, the table row a measurement came from: measurements of different
-            sensors on the same line share it (unique across combined tables).
-        source: (M,) file path of each measurement.
-        line: (M,) int, 1-based line number in that file.
-        table_error_m: (M,) the table's own error column, as given (sign convention unknown).
-    """
-
-    cone: np.ndarray
-    sensor: np.ndarray
-    row: np.ndarray
-    source: np.ndarray
-    line: np.ndarray
-    true_x_m: np.ndarray
-    true_y_m: np.ndarray
-    true_distance_m: np.ndarray
-    x_m: np.ndarray
-    y_m: np.ndarray
-    distance_m: np.ndarray
-    table_error_m: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.cone.shape[0])
-
-    @property
-    def sensors(self) -> list[str]:
-        """Sensor names in order of first appearance."""
-        return list(dict.fromkeys(self.sensor.tolist()))
-
-    def select(self, mask: np.ndarray) -> ConeRecords:
-        """The records where the boolean ``mask`` (M,) is true."""
-        return ConeRecords(**{k: getattr(self, k)[mask] for k in _RECORD_FIELDS})
-
-
-_RECORD_FIELDS = tuple(ConeRecords.__dataclass_fields__)
-
-
-@dataclass(frozen=True)
-class ConeTable:
-    """One table file read: its records and what the reader made of the file.
-
-    Attributes:
-        path: the file.
-        layout: ``"wide"`` | ``"pairs"`` | ``"long"``.
-        separator: ``"tab"`` | ``"comma"`` | ``"semicolon"``.
-        records: the measurements.
-        error_columns: sensor name -> header of that sensor's error column (wide/pairs).
-        missing: sensor name -> cone names of data lines where the sensor has no value.
-        ignored_lines: 1-based numbers of trailing note lines that were skipped.
-        ignored_columns: headers that name no known column (skipped, with a warning).
-    """
-
-    path: Path
-    layout: str
-    separator: str
-    records: ConeRecords
-    error_columns: dict[str, str] = field(default_factory=dict)
-    missing: dict[str, list[str]] = field(default_factory=dict)
-    ignored_lines: tuple[int, ...] = ()
-    ignored_columns: tuple[str, ...] = ()
-
-
-def true_distance_m(records: ConeRecords) -> np.ndarray:
-    """(M,) truth range in metres: the truth distance column, else hypot(true x, true y)."""
-    return np.where(
-        np.isfinite(records.true_distance_m),
-        records.true_distance_m,
-        np.hypot(records.true_x_m, records.true_y_m),
-    )
-
-
-def measured_distance_m(records: ConeRecords) -> np.ndarray:
-    """(M,) measured range in metres: the sensor's distance column, else hypot(x, y)."""
-    return np.where(
-        np.isfinite(records.distance_m), records.distance_m, np.hypot(records.x_m, records.y_m)
-    )
-
-
-# --------------------------------------------------------------------------- reading
-
-
-class _Cells:
-    """The data lines of a file split into cells, with their line numbers."""
-
-    def __init__(self, path: Path, text: str):
-        self.path = path
-        lines = text.splitlines()
-        numbered = [(n, s) for n, s in enumerate(lines, 1) if s.strip()]
-        if not numbered:
-            raise DataError(f"{path}: empty table (no header line)")
-        header_line, header_text = numbered[0]
-        self.separator = _detect_separator(path, header_line, header_text)
-        self.header_line = header_line
-        self.header = [" ".join(c.split()) for c in self._split(header_text)]
-        body = numbered[1:]
-        # trailing notes: non-numeric lines without any separator after the last data line
-        cut = len(body)
-        while cut > 0 and self.separator not in body[cut - 1][1]:
-            if _is_number(body[cut - 1][1]):
-                break
-            cut -= 1
-        self.ignored_lines = tuple(n for n, _ in body[cut:])
-        if self.ignored_lines:
-            log.warning(
-                "%s: ignoring %d trailing note line(s) without a separator (lines %s)",
-                path,
-                len(self.ignored_lines),
-                ", ".join(map(str, self.ignored_lines)),
-            )
-        self.rows: list[tuple[int, list[str]]] = []
-        for n, line in body[:cut]:
-            cells = [c.strip() for c in self._split(line)]
-            if all(c == "" for c in cells):
-                continue
-            self.rows.append((n, cells))
-        if not self.rows:
-            raise DataError(f"{path}: empty table: a header on line {header_line} but no data rows")
-
-    def check_widths(self, pairs: bool = False) -> None:
-        """Every data line must have the header's number of cells (trailing empty cells
-        aside; in a pairs table, whole trailing pairs may be absent: unequal columns)."""
-        width = len(self.header)
-        for k, (n, cells) in enumerate(self.rows):
-            while len(cells) > width and cells[-1] == "":
-                cells.pop()  # spreadsheet exports pad lines with empty cells
-            if pairs and len(cells) < width:
-                filled = len(cells)
-                while filled > 0 and cells[filled - 1] == "":
-                    filled -= 1
-                if filled % 2 == 0:
-                    cells = cells + [""] * (width - len(cells))
-                    self.rows[k] = (n, cells)
-            if len(cells) < width:
-                raise DataError(
-                    f"{self.path}: line {n}: ragged row: {len(cells)} cells, the header has "
-                    f"{width}; column {len(cells) + 1} ({self.header[len(cells)]!r}) is missing"
-                )
-            if len(cells) > width:
-                raise DataError(
-                    f"{self.path}: line {n}: ragged row: {len(cells)} cells, the header has "
-                    f"{width}; column {width + 1} has no header"
-                )
-
-    def _split(self, line: str) -> list[str]:
-        return next(csv.reader([line], delimiter=self.separator, skipinitialspace=True))
-
-    def number(self, line: int, column: int, cell: str) -> float:
-        """The cell as a float (NaN if missing); DataError naming line and column if not."""
-        text = cell.strip()
-        if text.lower() in MISSING:
-            return float("nan")
-        if self.separator == ";" and _DECIMAL_COMMA.match(text):
-            text = text.replace(",", ".")
-        try:
-            value = float(text)
-        except ValueError:
-            value = None
-        if value is None or not np.isfinite(value):
-            raise DataError(
-                f"{self.path}: line {line}, column {column + 1} ({self.header[column]!r}): "
-                f"{cell!r} is not a number"
-            )
-        return value
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text.strip().replace(",", "."))
-    except ValueError:
-        return False
-    return True
-
-
-def _detect_separator(path: Path, line: int, header: str) -> str:
-    for sep in SEPARATORS:
-        if sep in header:
-            return sep
-    raise DataError(
-        f"{path}: line {line}, column 1: unknown separator: the header {header[:60]!r} has no "
-        "tab, comma or semicolon between its columns"
-    )
-
-
-def _field_of(header: str) -> tuple[str, str] | None:
-    """(prefix, field) of a wide-table header such as ``LiDAR Distance (m)``."""
-    text = _UNIT.sub("", header).strip()
-    m = _COLUMN.match(text)
-    if not m:
-        return None
-    return m.group("prefix").strip(), _FIELD_WORDS[m.group("field").lower()]
-
-
-def _is_truth(prefix: str) -> bool:
-    return prefix.lower().replace("_", " ") in _TRUTH_WORDS
-
-
-def _pair_convention(path: Path, header: str, column: int) -> float | None:
-    """+1 if the pairs error header means measured - true, -1 for true - measured."""
-    m = _PAIR_ERROR.match(header)
-    if not m:
-        return None
-    expr = (m.group("expr") or "").lower()
-    if not expr:
-        log.info(
-            "%s: column %d %r: no sign convention, assuming measured - true", path, column, header
-        )
-        return 1.0
-    if "abs" in expr or "|" in expr:
-        raise DataError(
-            f"{path}: column {column} ({header!r}): absolute errors cannot give a measured "
-            "distance; a pairs table needs signed errors"
-        )
-    parts = [p.strip() for p in expr.split("-")]
-    truth = {"true", "truth", "actual", "real"}
-    if len(parts) == 2 and parts[1] in truth:
-        return 1.0
-    if len(parts) == 2 and parts[0] in truth:
-        return -1.0
-    raise DataError(
-        f"{path}: column {column} ({header!r}): cannot tell the sign convention; expected "
-        "e.g. 'Error (Calculated - True)'"
-    )
-
-
-def _layout(cells: _Cells) -> str:
-    lower = [h.lower() for h in cells.header]
-    if "cone" in lower and "sensor" in lower:
-        return "long"
-    h = cells.header
-    if len(h) >= 2 and len(h) % 2 == 0:
-        is_truth = [
-            (_field_of(c) or ("", ""))[1] == "distance" and _is_truth(_field_of(c)[0])
-            for c in h[0::2]
-        ]
-        is_error = [bool(_PAIR_ERROR.match(c)) for c in h[1::2]]
-        if all(is_truth) and all(is_error):
-            return "pairs"
-    return "wide"
 
 
 def read_cone_table(path: str | os.PathLike, pairs_sensor: str | None = None) -> ConeTable:
@@ -332,8 +94,8 @@ def read_cone_table(path: str | os.PathLike, pairs_sensor: str | None = None) ->
         raise DataError(f"{path}: is a directory, expected a table file") from exc
     except UnicodeDecodeError as exc:
         raise DataError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
-    cells = _Cells(path, text)
-    layout = _layout(cells)
+    cells = TableCells(path, text)
+    layout = detect_layout(cells)
     cells.check_widths(pairs=layout == "pairs")
     if layout == "long":
         table = _read_long(cells)
@@ -352,37 +114,15 @@ def read_cone_table(path: str | os.PathLike, pairs_sensor: str | None = None) ->
     return table
 
 
-class _Builder:
-    """Collects records column by column."""
-
-    def __init__(self) -> None:
-        self.values: dict[str, list] = {k: [] for k in _RECORD_FIELDS}
-
-    def add(self, **kw) -> None:
-        for k in _RECORD_FIELDS:
-            self.values[k].append(kw.get(k, float("nan")))
-
-    def build(self) -> ConeRecords:
-        out = {}
-        for k, v in self.values.items():
-            if k in ("cone", "sensor", "source"):
-                out[k] = np.array(v, dtype=object)
-            elif k in ("row", "line"):
-                out[k] = np.array(v, dtype=np.int64)
-            else:
-                out[k] = np.array(v, dtype=np.float64)
-        return ConeRecords(**out)
-
-
-def _read_wide(cells: _Cells) -> ConeTable:
+def _read_wide(cells: TableCells) -> ConeTable:
     path, header = cells.path, cells.header
     truth: dict[str, int] = {}
     sensors: dict[str, dict[str, int]] = {}
     ignored: list[str] = []
     name_column = None
     for j, h in enumerate(header):
-        parsed = _field_of(h)
-        if h.lower() in _NAME_HEADERS and name_column is None:
+        parsed = field_of(h)
+        if h.lower() in NAME_HEADERS and name_column is None:
             name_column = j
             continue
         if parsed is None or not parsed[0]:
@@ -399,13 +139,13 @@ def _read_wide(cells: _Cells) -> ConeTable:
             ignored.append(h)
             continue
         prefix, fld = parsed
-        target = truth if _is_truth(prefix) else sensors.setdefault(prefix, {})
+        target = truth if is_truth(prefix) else sensors.setdefault(prefix, {})
         if fld in target:
             raise DataError(
                 f"{path}: line {cells.header_line}, column {j + 1}: {h!r} repeats column "
                 f"{target[fld] + 1} ({header[target[fld]]!r})"
             )
-        if _is_truth(prefix) and fld == "error":
+        if is_truth(prefix) and fld == "error":
             raise DataError(
                 f"{path}: line {cells.header_line}, column {j + 1}: {h!r}: truth has no error"
             )
@@ -426,7 +166,7 @@ def _read_wide(cells: _Cells) -> ConeTable:
                 f"{path}: line {cells.header_line}: sensor {name!r} has no '{name} Distance' "
                 f"and not both '{name} x' and '{name} y' columns"
             )
-    builder = _Builder()
+    builder = RecordBuilder()
     missing: dict[str, list[str]] = {name: [] for name in sensors}
     for row, (n, line_cells) in enumerate(cells.rows):
         cone = line_cells[name_column] if name_column is not None else ""
@@ -470,10 +210,10 @@ def _read_wide(cells: _Cells) -> ConeTable:
     )
 
 
-def _read_pairs(cells: _Cells, sensor: str) -> ConeTable:
+def _read_pairs(cells: TableCells, sensor: str) -> ConeTable:
     path, header = cells.path, cells.header
-    signs = [_pair_convention(path, header[j], j + 1) for j in range(1, len(header), 2)]
-    builder = _Builder()
+    signs = [pair_convention(path, header[j], j + 1) for j in range(1, len(header), 2)]
+    builder = RecordBuilder()
     row = 0
     for n, line_cells in cells.rows:
         for k, sign in enumerate(signs):
@@ -503,7 +243,7 @@ def _read_pairs(cells: _Cells, sensor: str) -> ConeTable:
     )
 
 
-def _read_long(cells: _Cells) -> ConeTable:
+def _read_long(cells: TableCells) -> ConeTable:
     path, header = cells.path, cells.header
     index: dict[str, int] = {}
     ignored = []
@@ -524,7 +264,7 @@ def _read_long(cells: _Cells) -> ConeTable:
             f"{path}: line {cells.header_line}: missing measurement column: expected 'distance' "
             f"or both 'x' and 'y' (header: {', '.join(header)})"
         )
-    builder = _Builder()
+    builder = RecordBuilder()
     seen: dict[tuple[str, str], int] = {}
     rows: dict[tuple[str, int], int] = {}
     for n, line_cells in cells.rows:
@@ -611,42 +351,12 @@ def read_cone_tables(
             sensor = np.array([f"{s} ({table.path.stem})" for s in sensor], dtype=object)
         parts.append(
             ConeRecords(**{
-                **{k: getattr(r, k) for k in _RECORD_FIELDS},
+                **{k: getattr(r, k) for k in RECORD_FIELDS},
                 "cone": cone, "sensor": sensor, "row": r.row + offset,
             })
         )  # fmt: skip
         offset += int(r.row.max()) + 1 if len(r) else 0
     combined = ConeRecords(
-        **{k: np.concatenate([getattr(p, k) for p in parts]) for k in _RECORD_FIELDS}
+        **{k: np.concatenate([getattr(p, k) for p in parts]) for k in RECORD_FIELDS}
     )
     return tables, combined
-
-
-# --------------------------------------------------------------------------- export
-
-
-def _fmt(value: float) -> str:
-    return "" if not np.isfinite(value) else format(float(value), ".10g")
-
-
-def long_csv_text(records: ConeRecords) -> str:
-    """The records as canonical long CSV text (header + one line per measurement)."""
-    import io
-
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(LONG_COLUMNS + LONG_OPTIONAL)
-    for i in range(len(records)):
-        writer.writerow([
-            records.cone[i], records.sensor[i],
-            *(_fmt(getattr(records, k)[i]) for k in (
-                "true_x_m", "true_y_m", "true_distance_m", "x_m", "y_m", "distance_m",
-                "table_error_m",
-            )),
-        ])  # fmt: skip
-    return buf.getvalue()
-
-
-def write_long_csv(path: str | os.PathLike, records: ConeRecords) -> Path:
-    """Write the records as canonical long CSV, atomically. Returns the path."""
-    return write_text_atomic(path, long_csv_text(records))

@@ -9,7 +9,8 @@ Public API::
     for d in det(image_bgr):                    # (H, W, 3) uint8 BGR
         print(d.label, d.score, d.box_xyxy)     # box in pixels of image_bgr
 
-    from lidarcam.detectors.evaluate import match_to_labels, summarise, KITTI_TO_COCO
+    from lidarcam.detectors import match_to_labels, summarise, KITTI_TO_COCO
+    result = match_to_labels(detections, kitti_labels)   # TP / FP / FN per frame
 
 Layouts (recognised from output shapes): ultralytics YOLOv5, YOLOv8/YOLO11, end-to-end
 YOLOv10/YOLO26, YOLO-FastestV2, NanoDet, NanoDet-Plus. Wide images are tiled.

@@ -7,6 +7,17 @@ import argparse
 import logging
 from pathlib import Path
 
+from lidarcam import ConfigError, draw_points, project_points, write_image, write_json
+from lidarcam.datasets.kitti import KittiObject
+from lidarcam.detectors import load_detector
+from lidarcam.fusion import (
+    FusionSettings,
+    fuse_files,
+    fuse_kitti_frame,
+    load_plate_frame,
+    write_frame_outputs,
+)
+
 log = logging.getLogger(__name__)
 
 
@@ -18,6 +29,16 @@ def add_frame_source(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cloud", type=Path, help="its LiDAR sweep (.pcd .ply .bin .npy)")
     p.add_argument("--camera", type=Path, help="camera.yaml of the image")
     p.add_argument("--extrinsics", type=Path, help="extrinsics.yaml with T_cam_lidar")
+
+
+def check_plate_args(args) -> None:
+    """Without --kitti, the four files of a sensor-plate frame are all needed."""
+    for flag in ("image", "cloud", "camera", "extrinsics"):
+        if getattr(args, flag) is None:
+            raise ConfigError(
+                f"without --kitti, --{flag} is needed (with --image, --cloud, "
+                "--camera and --extrinsics)"
+            )
 
 
 def add_box_source(p: argparse.ArgumentParser) -> None:
@@ -62,12 +83,8 @@ def add_fusion_options(p: argparse.ArgumentParser) -> None:
 
 
 def fusion_settings_from_args(args):
-    from lidarcam.fusion.associate import FusionSettings
-
     shrink = args.shrink if args.shrink is not None else (0.1 if args.method == "shrink" else 0.0)
     if not 0.0 <= shrink < 0.5:
-        from lidarcam.errors import ConfigError
-
         raise ConfigError(f"--shrink {shrink}: expected a fraction in [0, 0.5)")
     return FusionSettings(method=args.method, shrink=shrink)
 
@@ -75,8 +92,6 @@ def fusion_settings_from_args(args):
 def detector_from_args(args):
     if args.model is None:
         return None
-    from lidarcam.detectors import load_detector
-
     kwargs = {"iou": args.iou, "tile": args.tile, "classes": args.classes}
     if args.conf is not None:
         kwargs["conf"] = args.conf
@@ -99,9 +114,6 @@ def add_fuse(subparsers) -> None:
 
 
 def run_fuse(args) -> int:
-    from lidarcam.errors import ConfigError
-    from lidarcam.io import write_json
-
     settings = fusion_settings_from_args(args)
     detector = detector_from_args(args)
     run = {"fusion": settings, "boxes": "labels" if detector is None else "detector"}
@@ -109,9 +121,6 @@ def run_fuse(args) -> int:
         run["detector"] = detector.describe()
     write_json(args.out / "settings.json", run)  # what it takes to repeat the run
     if args.kitti is not None:
-        from lidarcam.datasets.kitti import KittiObject
-        from lidarcam.fusion.kitti import fuse_kitti_frame, write_frame_outputs
-
         if not args.frame:
             raise ConfigError("--kitti needs --frame ID [ID ...]")
         boxes = detector if detector is not None else (args.boxes or "labels")
@@ -124,8 +133,9 @@ def run_fuse(args) -> int:
             _print_objects(frame, fused.result.objects)
             print(f"wrote {json_path} and {png_path}")
         return 0
-    from lidarcam.fusion.plate import fuse_files
-
+    if detector is None and args.boxes is None:
+        raise ConfigError("fuse --image needs --model or --boxes FILE")
+    check_plate_args(args)
     result_json, png_path, json_path = fuse_files(
         args.image,
         args.cloud,
@@ -169,15 +179,8 @@ def add_project(subparsers) -> None:
 
 
 def run_project(args) -> int:
-    from lidarcam.errors import ConfigError
-    from lidarcam.figures import draw_points
-    from lidarcam.io import write_image
-    from lidarcam.projection import project_points
-
     jobs = []
     if args.kitti is not None:
-        from lidarcam.datasets.kitti import KittiObject
-
         if not args.frame:
             raise ConfigError("--kitti needs --frame ID [ID ...]")
         ds = KittiObject(args.kitti)
@@ -186,8 +189,7 @@ def run_project(args) -> int:
             camera, _ = calib.camera(2, image.shape[1], image.shape[0])
             jobs.append((frame, image, ds.velodyne(frame), calib.T_cam_velo(2), camera))
     else:
-        from lidarcam.fusion.plate import load_plate_frame
-
+        check_plate_args(args)
         image, cloud, camera, T_cam_lidar = load_plate_frame(
             args.image, args.cloud, args.camera, args.extrinsics
         )

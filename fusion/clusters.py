@@ -8,8 +8,6 @@ than one voxel always join and points farther than two voxel diagonals never do.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 _HALF_NEIGHBOURS = np.array(
     [
@@ -29,6 +27,9 @@ def voxel_clusters(points: np.ndarray, voxel_m: float) -> np.ndarray:
     Returns:
         (N,) int64 cluster labels 0..C-1.
     """
+    from scipy.sparse import coo_matrix  # scipy.sparse is slow to import: on first use
+    from scipy.sparse.csgraph import connected_components
+
     if points.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
     cells = np.floor(points / voxel_m).astype(np.int64)

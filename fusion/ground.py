@@ -1,4 +1,9 @@
-"""Ground rejection: one RANSAC plane near the sensor's "down", refined by least squares."""
+"""Ground rejection: one RANSAC plane near the sensor's "down", refined by least squares.
+
+The plane comes from the core fitter (:func:`lidarcam.plane.fit_ground_ransac`, planes
+``n . p = d``); at this module's boundary it is the (4,) array ``[a, b, c, e]`` with
+``a x + b y + c z + e = 0`` (``e = -d``), the form the fusion code consumes.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidarcam.geometry import dot3
+from lidarcam.plane import fit_ground_ransac
+
+MIN_POINTS = 50  # fewer points: no ground fit
+MIN_INLIERS = 30  # the best hypothesis needs this many inliers (and 5 % of the candidates)
+MIN_INLIER_SHARE = 0.05
+CANDIDATE_PERCENTILE = 40  # the ground candidates: points up to this height percentile
 
 
 @dataclass(frozen=True)
@@ -33,57 +44,53 @@ class GroundSettings:
 def fit_ground_plane(
     points: np.ndarray, settings: GroundSettings = GroundSettings(), seed: int = 0
 ) -> np.ndarray | None:
-    """Fit the ground plane to (N, 3) LiDAR points.
+    """Fit the ground plane to (N, 3) float64 LiDAR points (metres).
+
+    The candidates are the lower 40 % of the points along ``up`` (at most ``sample`` of
+    them, drawn at random); the plane is their tilt-limited RANSAC plane, refined once by
+    least squares (a refined normal beyond ``max_tilt_deg`` keeps the hypothesis' normal,
+    through the inliers' centroid).
 
     Returns:
-        (4,) plane ``[a, b, c, d]`` with unit normal (a, b, c) along ``up`` so that
-        ``height = points @ n + d`` is the height above ground, or None when no plane within
-        ``max_tilt_deg`` of ``up`` holds enough points.
+        (4,) float64 plane ``[a, b, c, e]`` with unit normal (a, b, c) along ``up`` so that
+        ``height = points @ (a, b, c) + e`` is the height above ground (metres), or None
+        when there are fewer than 50 points or no plane within ``max_tilt_deg`` of ``up``
+        holds enough points.
     """
     up = np.asarray(settings.up, dtype=np.float64)
     up /= np.linalg.norm(up)
-    if points.shape[0] < 50:
+    if points.shape[0] < MIN_POINTS:
         return None
     height = dot3(points, up)
     # Candidates: the lower part of the cloud (the ground is below most objects).
-    low = np.flatnonzero(height <= np.percentile(height, 40))
+    low = np.flatnonzero(height <= np.percentile(height, CANDIDATE_PERCENTILE))
     rng = np.random.default_rng(seed)
     if low.size > settings.sample:
         low = rng.choice(low, settings.sample, replace=False)
     cand = points[low]
-    cos_tilt = np.cos(np.radians(settings.max_tilt_deg))
-    best, best_count = None, 0
-    triples = rng.integers(0, cand.shape[0], size=(settings.iterations, 3))
-    p0, p1, p2 = cand[triples[:, 0]], cand[triples[:, 1]], cand[triples[:, 2]]
-    normals = np.cross(p1 - p0, p2 - p0)
-    norms = np.linalg.norm(normals, axis=1)
-    ok = norms > 1e-9
-    normals[ok] /= norms[ok, None]
-    normals *= np.sign(normals @ up)[:, None]
-    ok &= normals @ up >= cos_tilt
-    if not ok.any():
+    fit = fit_ground_ransac(
+        cand,
+        up,
+        settings.inlier_m,
+        settings.max_tilt_deg,
+        rng,
+        n_iterations=settings.iterations,
+        max_eval_points=None,
+        refine_iterations=1,
+        min_hypothesis_inliers=max(MIN_INLIERS, MIN_INLIER_SHARE * cand.shape[0]),
+        tilt_fallback="through_inliers",
+    )
+    if fit is None:
         return None
-    normals, p0 = normals[ok], p0[ok]
-    d = -(normals * p0).sum(axis=1)
-    dist = np.abs(np.einsum("nk,pk->np", cand, normals) + d)  # (n_cand, n_planes), no BLAS
-    counts = (dist < settings.inlier_m).sum(axis=0)
-    k = int(np.argmax(counts))
-    best_count = int(counts[k])
-    if best_count < max(30, 0.05 * cand.shape[0]):
-        return None
-    inliers = cand[dist[:, k] < settings.inlier_m]
-    # Least-squares refinement on the inliers.
-    centroid = inliers.mean(axis=0)
-    _, _, vt = np.linalg.svd(inliers - centroid, full_matrices=False)
-    n = vt[2] * np.sign(vt[2] @ up)
-    if n @ up < cos_tilt:
-        n = normals[k]
-    best = np.append(n, -n @ centroid)
-    return best
+    normal, d, _ = fit
+    return np.append(normal, -d)  # n . p = d  ->  n . p + e = 0
 
 
 def ground_mask(points: np.ndarray, plane: np.ndarray | None, clearance_m: float) -> np.ndarray:
-    """(N,) bool: True for points on the ground (below ``clearance_m`` above the plane)."""
+    """(N,) bool: True for points on the ground (below ``clearance_m`` above the plane).
+
+    ``plane`` is the (4,) ``[a, b, c, e]`` of :func:`fit_ground_plane` (or None: no ground).
+    """
     if plane is None:
         return np.zeros(points.shape[0], dtype=bool)
     return dot3(points, plane[:3]) + plane[3] < clearance_m

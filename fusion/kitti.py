@@ -13,8 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from lidarcam.datasets.kitti import KittiCalib, KittiLabel, KittiObject
-from lidarcam.errors import DataError
-from lidarcam.fusion.associate import FusionResult, FusionSettings, fuse_boxes
+from lidarcam.errors import ConfigError, DataError
+from lidarcam.fusion.associate import FusionResult, fuse_boxes
+from lidarcam.fusion.outputs import write_fusion_outputs
+from lidarcam.fusion.settings import FusionSettings
 
 log = logging.getLogger(__name__)
 FRAME_OF_REFERENCE = "cam0_rect"
@@ -36,6 +38,10 @@ def label_boxes(labels: list[KittiLabel]) -> list[Box]:
 
 @dataclass
 class KittiFrameFusion:
+    """One fused KITTI frame: its image_2 (H, W, 3) uint8 BGR, its sweep (N, 4) float32
+    (x, y, z in metres, reflectance; velodyne frame), the fusion result (distances and
+    centres in ``cam0_rect``), the calibration and, when they were the boxes, the labels."""
+
     frame: str
     image: np.ndarray
     points_velo: np.ndarray
@@ -44,11 +50,8 @@ class KittiFrameFusion:
     labels: list[KittiLabel] | None = None  # read when the labels were the boxes
 
     def to_json(self) -> dict:
-        return {
-            "frame": self.frame,
-            "frame_of_reference": FRAME_OF_REFERENCE,
-            "objects": [o.to_json() for o in self.result.objects],
-        }
+        """The frame's report (:meth:`FusionResult.to_json`), in ``cam0_rect``."""
+        return self.result.to_json(self.frame, FRAME_OF_REFERENCE)
 
 
 def check_frame(dataset: KittiObject, frame: str, need_labels: bool = False) -> None:
@@ -65,17 +68,23 @@ def fuse_kitti_frame(
     """Fuse one KITTI frame.
 
     Args:
+        dataset: the KITTI object folder.
+        frame: the frame id, e.g. ``"000134"``.
         boxes: ``"labels"`` (the frame's label_2 boxes), a callable detector
             ``detector(image_bgr) -> detections``, or a list of boxes.
+        settings: association settings.
+    Raises:
+        ConfigError: ``boxes`` is a string other than ``"labels"``.
+        DataError: a file of the frame is missing.
     """
+    if isinstance(boxes, str) and boxes != "labels":
+        raise ConfigError(f"boxes must be 'labels', a detector or a list, got {boxes!r}")
     check_frame(dataset, frame, need_labels=isinstance(boxes, str))
     calib = dataset.calib(frame)
     image = dataset.image(frame, 2)
     points = dataset.velodyne(frame)
     labels = None
     if isinstance(boxes, str):
-        if boxes != "labels":
-            raise DataError(f"boxes must be 'labels', a detector or a list, got {boxes!r}")
         labels = dataset.labels(frame)
         box_list = label_boxes(labels)
     elif callable(boxes):
@@ -90,13 +99,5 @@ def fuse_kitti_frame(
 
 
 def write_frame_outputs(fused: KittiFrameFusion, out_dir: str | Path) -> tuple[Path, Path]:
-    """``OUT/<frame>.json`` and ``OUT/<frame>_fusion.png``, atomically."""
-    from lidarcam.fusion.figures import fusion_overlay
-    from lidarcam.io import write_image, write_json
-
-    out_dir = Path(out_dir)
-    json_path = write_json(out_dir / f"{fused.frame}.json", fused.to_json())
-    png_path = write_image(
-        out_dir / f"{fused.frame}_fusion.png", fusion_overlay(fused.image, fused.result)
-    )
-    return json_path, png_path
+    """``OUT/<frame>.json`` and ``OUT/<frame>_fusion.png`` (:func:`write_fusion_outputs`)."""
+    return write_fusion_outputs(out_dir, fused.frame, FRAME_OF_REFERENCE, fused.image, fused.result)

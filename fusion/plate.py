@@ -8,18 +8,20 @@ from pathlib import Path
 
 from lidarcam.camera import CameraModel
 from lidarcam.clouds import correct_ring_ranges, read_cloud
+from lidarcam.datasets.kitti import read_labels
 from lidarcam.errors import ConfigError
-from lidarcam.fusion.associate import FusionSettings, fuse_boxes
+from lidarcam.fusion.associate import fuse_boxes
+from lidarcam.fusion.kitti import label_boxes
+from lidarcam.fusion.outputs import write_fusion_outputs
+from lidarcam.fusion.settings import FusionSettings
 from lidarcam.io import read_extrinsics, read_image, read_ring_corrections
 
 log = logging.getLogger(__name__)
+FRAME_OF_REFERENCE = "camera"  # distances and centres are in the image camera's frame
 
 
 def read_box_file(path: str | os.PathLike):
     """2-D boxes from a KITTI-format label or detection file (DontCare skipped)."""
-    from lidarcam.datasets.kitti import read_labels
-    from lidarcam.fusion.kitti import label_boxes
-
     labels = read_labels(path)
     boxes = label_boxes(labels)
     for box, lab in zip(boxes, [lab for lab in labels if not lab.is_dontcare], strict=True):
@@ -31,17 +33,25 @@ def read_box_file(path: str | os.PathLike):
 def load_plate_frame(image_path, cloud_path, camera_path, extrinsics_path):
     """(image, cloud, camera, T_cam_lidar) of one capture of a sensor plate, checked: every
     file given, the image size matching the intrinsics. The cloud gets the per-ring range
-    corrections the calibration wrote into ``extrinsics.yaml``, if any."""
+    corrections the calibration wrote into ``extrinsics.yaml``, if any.
+
+    Returns:
+        image (H, W, 3) uint8 BGR, the :class:`PointCloud` (metres, LiDAR frame), the
+        :class:`CameraModel`, the (4, 4) float64 ``T_cam_lidar``.
+    Raises:
+        ConfigError: one of the four paths is None.
+        DataError: a file is unreadable, or the image size differs from the intrinsics.
+    """
     for name, value in (
-        ("--image", image_path),
-        ("--cloud", cloud_path),
-        ("--camera", camera_path),
-        ("--extrinsics", extrinsics_path),
+        ("image", image_path),
+        ("cloud", cloud_path),
+        ("camera", camera_path),
+        ("extrinsics", extrinsics_path),
     ):
         if value is None:
             raise ConfigError(
-                f"without --kitti, {name} is needed (with --image, --cloud, "
-                "--camera and --extrinsics)"
+                f"a sensor-plate frame needs its {name} file (image, cloud, camera.yaml and "
+                "extrinsics.yaml)"
             )
     image = read_image(image_path)
     camera = CameraModel.from_file(camera_path)
@@ -66,14 +76,12 @@ def fuse_files(
 ):
     """Fuse one image + sweep pair. ``boxes``: a detector, a box file path, or a box list.
 
-    Returns ``(result_json, png_path, json_path)``; frame id = the image's file stem.
-    Distances and centres are in the camera frame (``frame_of_reference: "camera"``).
+    Returns ``(result_json, png_path, json_path)`` (paths None without ``out_dir``); frame
+    id = the image's file stem. Distances and centres are in the camera frame
+    (``frame_of_reference: "camera"``).
     """
-    from lidarcam.fusion.figures import fusion_overlay
-    from lidarcam.io import write_image, write_json
-
     if boxes is None:
-        raise ConfigError("fuse --image needs --model or --boxes FILE")
+        raise ConfigError("boxes: expected a detector, a box file or a list of boxes, got None")
     settings = settings or FusionSettings()
     image, cloud, camera, T_cam_lidar = load_plate_frame(
         image_path, cloud_path, camera_path, extrinsics_path
@@ -86,13 +94,9 @@ def fuse_files(
         box_list = list(boxes)
     result = fuse_boxes(cloud.xyz, box_list, camera, T_cam_lidar, None, settings)
     frame = Path(image_path).stem
-    result_json = {
-        "frame": frame,
-        "frame_of_reference": "camera",
-        "objects": [o.to_json() for o in result.objects],
-    }
     png_path = json_path = None
     if out_dir is not None:
-        json_path = write_json(Path(out_dir) / f"{frame}.json", result_json)
-        png_path = write_image(Path(out_dir) / f"{frame}_fusion.png", fusion_overlay(image, result))
-    return result_json, png_path, json_path
+        json_path, png_path = write_fusion_outputs(
+            out_dir, frame, FRAME_OF_REFERENCE, image, result
+        )
+    return result.to_json(frame, FRAME_OF_REFERENCE), png_path, json_path

@@ -3,7 +3,8 @@
 Each subcommand lives beside the library code it calls, in a ``cli`` module of its package
 that defines ``add_<name>(subparsers)``; the handler parses, calls one library function and
 writes its result. Packages are imported only to build the parser (they import nothing
-heavy at module level), so ``lidarcam --help`` stays fast.
+heavy at module level), so ``lidarcam --help`` stays fast. A subcommand whose module cannot
+be imported is an error (a one-line message, exit code 2), never silently left out.
 """
 
 from __future__ import annotations
@@ -47,18 +48,33 @@ def build_parser() -> argparse.ArgumentParser:
         group = subparsers.add_parser(name, help=help_text, description=help_text)
         groups[name] = group.add_subparsers(dest="bench_command", metavar="BENCHMARK")
     for group_name, module_name, function in SUBCOMMANDS:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:  # a part not built yet
-            if exc.name != module_name:
-                raise
-            continue
-        getattr(module, function, lambda _s: None)(groups[group_name])
+        add_subcommand(groups[group_name], module_name, function)
     return parser
 
 
+def add_subcommand(subparsers, module_name: str, function: str) -> None:
+    """Call ``module_name.function(subparsers)``; a subcommand that cannot load is an error.
+
+    Raises:
+        LidarcamError: the module fails to import or has no such function (a broken
+            install or a bad ``SUBCOMMANDS`` entry), naming both.
+    """
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise LidarcamError(f"subcommand module {module_name} cannot be imported ({exc})") from exc
+    add = getattr(module, function, None)
+    if add is None:
+        raise LidarcamError(f"subcommand module {module_name} has no function {function}")
+    add(subparsers)
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except LidarcamError as exc:
+        print(f"lidarcam: error: {exc}", file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lidarcam.errors import DataError
+from lidarcam.errors import ConfigError, DataError
 
 log = logging.getLogger(__name__)
 
@@ -85,8 +85,12 @@ def read_cloud(
     Raises:
         DataError: missing file, unknown suffix, malformed content, empty cloud,
             non-finite points with ``nonfinite="error"``.
+        ConfigError: ``nonfinite`` not "error"/"drop", ``bin_fields`` not
+            ``bin_columns - 3`` names.
     """
     path = Path(path)
+    if nonfinite not in ("error", "drop"):
+        raise ConfigError(f"{path}: nonfinite must be 'error' or 'drop', got {nonfinite!r}")
     if not path.is_file():
         raise DataError(f"{path}: point-cloud file not found")
     suffix = path.suffix.lower()
@@ -117,8 +121,6 @@ def _finish(path: Path, xyz: np.ndarray, fields: dict, nonfinite: str) -> PointC
                 f"{path}: {n_bad} of {len(finite)} points have NaN/inf coordinates "
                 "(pass nonfinite='drop' to discard them)"
             )
-        if nonfinite != "drop":
-            raise ValueError(f"nonfinite must be 'error' or 'drop', got {nonfinite!r}")
         xyz = xyz[finite]
         fields = {k: v[finite] for k, v in fields.items()}
         if xyz.shape[0] == 0:
@@ -141,7 +143,10 @@ def _read_bin(path: Path, columns: int, names: tuple[str, ...] | None):
     default = ("intensity", "time") + tuple(f"c{i}" for i in range(5, columns + 1))
     names = names if names is not None else default[: columns - 3]
     if len(names) != columns - 3:
-        raise ValueError(f"bin_fields needs {columns - 3} names, got {len(names)}")
+        raise ConfigError(
+            f"{path}: bin_fields needs {columns - 3} names (bin_columns {columns} minus x y z), "
+            f"got {len(names)}"
+        )
     fields = {n: data[:, 3 + i].copy() for i, n in enumerate(names)}
     return data[:, :3].astype(np.float64), fields
 
@@ -326,6 +331,8 @@ def write_pcd(path: str | os.PathLike, cloud: PointCloud, data: str = "binary") 
     """Write a PCD (``ascii``, ``binary`` or ``binary_compressed``) with every field, atomically."""
     from lidarcam.io import atomic_path
 
+    if data not in ("ascii", "binary", "binary_compressed"):
+        raise ConfigError(f"{path}: data must be ascii, binary or binary_compressed, got {data!r}")
     names = ["x", "y", "z", *cloud.fields]
     arrays = [
         cloud.xyz[:, 0].astype("<f4"),
@@ -357,12 +364,10 @@ def write_pcd(path: str | os.PathLike, cloud: PointCloud, data: str = "binary") 
         for i, a in enumerate(arrays):
             rec[f"f{i}"] = a
         payload = header.encode() + rec.tobytes()
-    elif data == "binary_compressed":
+    else:  # binary_compressed
         raw = b"".join(a.tobytes() for a in arrays)
         comp = lzf_compress_literal(raw)
         payload = header.encode() + struct.pack("<II", len(comp), len(raw)) + comp
-    else:
-        raise ValueError(f"data must be ascii, binary or binary_compressed, got {data!r}")
     path = Path(path)
     with atomic_path(path) as tmp:
         tmp.write_bytes(payload)

@@ -7,7 +7,6 @@ Transforms are 4x4 homogeneous float64 arrays named ``T_<to>_<from>``:
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from lidarcam.errors import DataError
 
@@ -91,31 +90,39 @@ def dot3(points: np.ndarray, v: np.ndarray) -> np.ndarray:
     return points[:, 0] * v[0] + points[:, 1] * v[1] + points[:, 2] * v[2]
 
 
+def _rotation():
+    """scipy's Rotation, imported on first use (scipy is slow to import; ``lidarcam --help``
+    imports this module)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
+
+
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll) (ROS / URDF convention, radians)."""
-    return Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
+    return _rotation().from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
 
 
 def rpy_from_rotation(R: np.ndarray) -> np.ndarray:
     """[roll, pitch, yaw] (radians) with R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    yaw, pitch, roll = Rotation.from_matrix(R).as_euler("ZYX")
+    yaw, pitch, roll = _rotation().from_matrix(R).as_euler("ZYX")
     return np.array([roll, pitch, yaw])
 
 
 def quat_xyzw_from_rotation(R: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(R).as_quat()
+    return _rotation().from_matrix(R).as_quat()
 
 
 def rotation_from_quat_xyzw(q: np.ndarray) -> np.ndarray:
-    return Rotation.from_quat(np.asarray(q, dtype=np.float64)).as_matrix()
+    return _rotation().from_quat(np.asarray(q, dtype=np.float64)).as_matrix()
 
 
 def rotation_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
-    return Rotation.from_rotvec(np.asarray(rotvec, dtype=np.float64).reshape(3)).as_matrix()
+    return _rotation().from_rotvec(np.asarray(rotvec, dtype=np.float64).reshape(3)).as_matrix()
 
 
 def rotvec_from_rotation(R: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(R).as_rotvec()
+    return _rotation().from_matrix(R).as_rotvec()
 
 
 def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:

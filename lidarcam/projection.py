@@ -54,11 +54,22 @@ def project_points(
     """
     pts = as_points(points_lidar, "points_lidar")
     T_cam_lidar = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
-    return _project_valid(pts, T_cam_lidar, camera, min_depth_m)
+    return project_valid(pts, T_cam_lidar, camera, min_depth_m)
 
 
-def _project_valid(pts, T_cam_lidar, camera, min_depth_m) -> Projection:
-    """:func:`project_points` on validated input."""
+def project_valid(
+    pts: np.ndarray, T_cam_lidar: np.ndarray, camera: CameraModel, min_depth_m: float = 0.1
+) -> Projection:
+    """:func:`project_points` on input already validated (no checks: for hot paths).
+
+    Args:
+        pts: (N, >=3) float32 or float64 finite LiDAR points (metres; extra columns
+            ignored); float32 stays float32
+            through the transform.
+        T_cam_lidar: (4, 4) float64 rigid transform (as :func:`check_transform` returns it).
+        camera: intrinsics of the image.
+        min_depth_m: points closer than this (z, metres) are dropped.
+    """
     # Columns as contiguous arrays: elementwise work on them is several times faster than on
     # the strided columns of an (N, 3) array (this is the hot path of fusion).
     x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))

@@ -25,13 +25,15 @@ from pathlib import Path
 
 import numpy as np
 
-from lidarcam.calibration.extrinsic import solve_extrinsic, solve_planes_reference
-from lidarcam.calibration.pipeline import (
+from lidarcam.calibration import (
     CalibrationSettings,
+    CaptureOutcome,
     extract_all,
     lidar_side,
     process_arrays,
+    solve_extrinsic,
     solve_outcomes,
+    solve_planes_reference,
 )
 from lidarcam.datasets.sim.simulator import SimSettings, Simulation
 from lidarcam.errors import CalibrationError
@@ -66,8 +68,6 @@ def run_case(
     def make(i):
         def f(guess):
             o = image_sides[i]
-            from lidarcam.calibration.pipeline import CaptureOutcome
-
             out = CaptureOutcome(
                 o.id, None, None, reason=o.reason, cloud=caps[i].cloud, image_board=o.image_board
             )
@@ -118,8 +118,6 @@ def run_case(
 
 def image_side(seed: int, camera: str, settings, distance_m=(2.0, 6.0)):
     """Render and detect the 40 images of a seed once (shared by every LiDAR and noise)."""
-    from lidarcam.calibration.pipeline import CaptureOutcome
-
     sim = Simulation.prepare(
         SimSettings(
             lidar="vlp16",

@@ -22,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from lidarcam import write_json
 from lidarcam.datasets.kitti import KittiObject
 from lidarcam.detectors import TileSettings, load_detector, match_to_labels, summarise
-from lidarcam.io import write_json
+from lidarcam.fusion import fuse_kitti_frame
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
@@ -111,8 +112,6 @@ def main(argv=None) -> int:
                 if k == 0 and args.runs > 0:
                     row["latency"] = latency_ms(lambda d=det: d(images[lat_frame]), args.runs)
                 if k == 0 and args.runs > 0 and args.with_fusion:
-                    from lidarcam.fusion.kitti import fuse_kitti_frame
-
                     row["latency_with_fusion"] = latency_ms(
                         lambda d=det: fuse_kitti_frame(kitti, lat_frame, d), args.runs
                     )

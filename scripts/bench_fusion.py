@@ -18,8 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from lidarcam.datasets.kitti import KittiObject
-from lidarcam.fusion.associate import fuse_boxes
-from lidarcam.fusion.kitti import label_boxes
+from lidarcam.fusion import fuse_boxes, label_boxes
 
 REPO = Path(__file__).resolve().parents[1]
 

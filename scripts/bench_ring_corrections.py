@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lidarcam.calibration.pipeline import CalibrationSettings, calibrate
+from lidarcam.calibration import CalibrationSettings, calibrate
 from lidarcam.datasets.sim.simulator import SimSettings, read_ground_truth, simulate_captures
 from lidarcam.geometry import transform_difference
 from lidarcam.io import write_json
@@ -57,7 +57,7 @@ def run_one(seed: int, camera: str, bias: float, poses: int, noise: float) -> di
             )
             dt, dr = transform_difference(res.T_cam_lidar, gt["T_cam_lidar"])
             row[f"{mode}_t_m"], row[f"{mode}_r_deg"] = dt, dr
-            row[f"{mode}_reproj_px"] = res.report["mean"]["reprojection_error_px"]
+            row[f"{mode}_reproj_px"] = res.report.mean["reprojection_error_px"]
             corr = res.extrinsic.ring_corrections_m
             if corr:
                 rings = sorted(corr)

@@ -39,10 +39,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from lidarcam.board import Board
-from lidarcam.calibration.capture_errors import capture_error, mean_errors
-from lidarcam.calibration.features import CaptureRejected
-from lidarcam.calibration.lidar_board import LidarBoardSettings
-from lidarcam.calibration.pipeline import CalibrationSettings, _detect_lidar, calibrate
+from lidarcam.calibration import (
+    CalibrationSettings,
+    CaptureRejected,
+    LidarBoardSettings,
+    calibrate,
+    capture_error,
+    detect_lidar_side,
+    mean_errors,
+)
 from lidarcam.camera import CameraModel
 from lidarcam.clouds import correct_ring_ranges, read_cloud
 from lidarcam.geometry import (
@@ -130,7 +135,7 @@ def main() -> int:
         settings,
     )
     wall, cpu = time.perf_counter() - t_wall, time.process_time() - t_cpu
-    rep = res.report
+    rep = res.report.to_dict()
     good = [o for o in res.outcomes if o.features is not None]
     used = [good[i] for i in res.extrinsic.used]
     camera = CameraModel.from_file(camera_file)
@@ -168,7 +173,7 @@ def main() -> int:
     # the original tool's MATLAB errors on our detector's boards in the raw clouds
     T_lidar_cam = invert_transform(T_ours)
     raw_lidar = [
-        _detect_lidar(raw_clouds[o.id], board, o.image_board, settings, o.id, T_lidar_cam)
+        detect_lidar_side(raw_clouds[o.id], board, o.image_board, settings, o.id, T_lidar_cam)
         for o in used
     ]
     theirs_errors = mean_errors(
@@ -270,7 +275,7 @@ def two_fold(settings, camera, board, full) -> dict:
             cloud = read_cloud(o.cloud_path, nonfinite="drop")
             cloud = correct_ring_ranges(cloud, rings) if rings else cloud
             try:
-                li = _detect_lidar(cloud, board, o.image_board, settings, i, T_lidar_cam)
+                li = detect_lidar_side(cloud, board, o.image_board, settings, i, T_lidar_cam)
             except CaptureRejected:
                 continue
             errs.append(capture_error(half.T_cam_lidar, o.image_board, li, camera))

@@ -76,7 +76,7 @@ def figure(path: Path, cloud, target, result, title: str) -> None:
     ax.set_title("top view, zoom")
     ax = axes[2]
     if result is not None:
-        from lidarcam.calibration.plane import plane_basis
+        from lidarcam.plane import plane_basis
 
         basis = plane_basis(result.normal_lidar)
         q = (result.points - result.center_lidar) @ basis.T

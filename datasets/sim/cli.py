@@ -111,7 +111,8 @@ def add_simulate(subparsers) -> None:
 
 def run_simulate(args) -> int:
     from lidarcam.board import Board
-    from lidarcam.datasets.sim.simulator import ACFR_BOARD, simulate_captures
+    from lidarcam.datasets.sim.simulator import ACFR_BOARD, holds_simulation, simulate_captures
+    from lidarcam.errors import ConfigError
 
     if args.settings:
         settings = settings_from_file(args.settings)
@@ -121,6 +122,8 @@ def run_simulate(args) -> int:
         )
     camera = Path(settings.camera_file).name if settings.camera_file else settings.camera
     quiet = logging.getLogger().getEffectiveLevel() > logging.INFO
+    if holds_simulation(args.out) and not args.overwrite:
+        raise ConfigError(f"{args.out}: already holds captures (pass --overwrite to replace them)")
     result = simulate_captures(settings, args.out, overwrite=args.overwrite, progress=not quiet)
     rings = [p["n_board_rings"] for p in result.poses]
     points = [p["n_board_points"] for p in result.poses]

@@ -1,12 +1,11 @@
-"""Ray casting of a planar scene, for both simulated sensors.
+"""Camera images of the simulated scene, through the camera's distortion.
 
-A scene is a set of rectangles (:class:`Planes`: the board, its stand, walls, box faces) plus
-an infinite ground plane. :func:`cast_rays` intersects many rays with it at once (numpy,
-one pass per rectangle). The LiDAR sweep casts one ray per firing; the camera image casts
-one ray per pixel for the static background and ``supersample**2`` rays per pixel for the
-board and stand (anti-aliasing), through the camera's distortion: rays come from
-:meth:`CameraModel.normalised_from_pixels` (undistortion) of a pixel-corner lattice and are
-interpolated bilinearly inside each pixel.
+The static background (walls, boxes, ground, sky) is ray-cast once per run on a coarse
+pixel lattice and upsampled; the board and its stand are shaded per pixel at the pixel
+centre and with ``supersample**2`` rays per pixel next to edges (anti-aliasing). Rays come
+from :meth:`CameraModel.normalised_from_pixels` (undistortion) of a pixel-corner lattice,
+interpolated bilinearly inside each pixel (:class:`PixelRays`). Then exposure, vignetting,
+blur and pixel noise (:func:`finish_image`).
 
 Pixel convention: OpenCV's, pixel (u, v) integer = pixel centre, pixel u covers
 [u - 0.5, u + 0.5].
@@ -19,168 +18,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidarcam.camera import CameraModel
+from lidarcam.datasets.sim.raycast import (
+    BOARD,
+    BOX,
+    GROUND_HIT,
+    NO_HIT,
+    STAND,
+    WALL,
+    Ground,
+    Planes,
+    cast_rays,
+)
 from lidarcam.errors import ConfigError
-
-# Materials: what a hit is (plane index -> material); -1 = no hit, -2 = ground.
-BOARD, STAND, WALL, BOX = 0, 1, 2, 3
-NO_HIT, GROUND_HIT = -1, -2
 
 # Grey levels (0-255) of the materials in the image, before shading and texture.
 BOARD_WHITE, BOARD_BLACK = 225.0, 28.0
 IMAGE_GREY = {STAND: 70.0, WALL: 150.0, BOX: 115.0}
 GROUND_GREY, SKY_GREY = 95.0, 195.0
-
-
-@dataclass(frozen=True)
-class Planes:
-    """R rectangles in one frame (metres).
-
-    Attributes:
-        centre: (R, 3) rectangle centres.
-        axis_u, axis_v: (R, 3) unit in-plane axes (u x v = the normal).
-        half_size: (R, 2) half extents along u and v.
-        material: (R,) int material code (BOARD, STAND, WALL, BOX).
-    """
-
-    centre: np.ndarray
-    axis_u: np.ndarray
-    axis_v: np.ndarray
-    half_size: np.ndarray
-    material: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.centre.shape[0])
-
-    @property
-    def normal(self) -> np.ndarray:
-        return np.cross(self.axis_u, self.axis_v)
-
-    @staticmethod
-    def empty() -> Planes:
-        z = np.zeros((0, 3))
-        return Planes(z, z, z, np.zeros((0, 2)), np.zeros(0, np.int64))
-
-    @staticmethod
-    def concat(*parts: Planes) -> Planes:
-        return Planes(
-            np.concatenate([p.centre for p in parts]),
-            np.concatenate([p.axis_u for p in parts]),
-            np.concatenate([p.axis_v for p in parts]),
-            np.concatenate([p.half_size for p in parts]),
-            np.concatenate([p.material for p in parts]),
-        )
-
-    def transformed(self, T_to_from: np.ndarray) -> Planes:
-        """The same rectangles in another frame."""
-        R, t = T_to_from[:3, :3], T_to_from[:3, 3]
-        return Planes(
-            self.centre @ R.T + t,
-            self.axis_u @ R.T,
-            self.axis_v @ R.T,
-            self.half_size,
-            self.material,
-        )
-
-
-def rectangle(centre, axis_u, axis_v, half_u: float, half_v: float, material: int) -> Planes:
-    """One rectangle as :class:`Planes` (axes are normalised)."""
-    u = np.asarray(axis_u, float) / np.linalg.norm(axis_u)
-    v = np.asarray(axis_v, float) / np.linalg.norm(axis_v)
-    return Planes(
-        np.asarray(centre, float).reshape(1, 3),
-        u.reshape(1, 3),
-        v.reshape(1, 3),
-        np.array([[half_u, half_v]], float),
-        np.array([material], np.int64),
-    )
-
-
-@dataclass(frozen=True)
-class Ground:
-    """The ground plane ``normal . p = offset`` (normal pointing up, into the free space)."""
-
-    normal: np.ndarray
-    offset: float
-
-    def transformed(self, T_to_from: np.ndarray) -> Ground:
-        n = T_to_from[:3, :3] @ self.normal
-        return Ground(n, float(self.offset + n @ T_to_from[:3, 3]))
-
-
-@dataclass(frozen=True)
-class RayHits:
-    """Result of :func:`cast_rays` for M rays.
-
-    Attributes:
-        t: (M,) ray parameter of the nearest hit (``inf`` where none): the distance in metres
-            for unit directions, the camera depth z for rays (x, y, 1).
-        plane: (M,) int64 index of the hit rectangle, ``NO_HIT`` (-1) or ``GROUND_HIT`` (-2).
-        a, b: (M,) hit position along the rectangle's u and v axes from its centre (metres).
-    """
-
-    t: np.ndarray
-    plane: np.ndarray
-    a: np.ndarray
-    b: np.ndarray
-
-
-def cast_rays(
-    origin: np.ndarray,
-    directions: np.ndarray,
-    planes: Planes,
-    ground: Ground | None = None,
-    t_min: float = 1e-6,
-    t_max: float = np.inf,
-) -> RayHits:
-    """Nearest intersection of each ray ``origin + t * direction`` with the scene.
-
-    Args:
-        origin: (3,) ray origin, the planes' frame.
-        directions: (M, 3) float32/float64 ray directions (need not be unit).
-        planes: the rectangles.
-        ground: optional infinite ground plane (hit only from above).
-        t_min, t_max: accepted ray-parameter interval.
-    """
-    d = np.asarray(directions)
-    dtype = d.dtype if d.dtype in (np.float32, np.float64) else np.float64
-    d = d.astype(dtype, copy=False)
-    dx, dy, dz = (np.ascontiguousarray(d[:, k]) for k in range(3))
-    m = d.shape[0]
-    best_t = np.full(m, np.inf, dtype)
-    best_i = np.full(m, NO_HIT, np.int64)
-    best_a = np.zeros(m, dtype)
-    best_b = np.zeros(m, dtype)
-    normals = planes.normal
-    o = np.asarray(origin, float)
-    for i in range(len(planes)):
-        n, u, v = normals[i], planes.axis_u[i], planes.axis_v[i]
-        w = o - planes.centre[i]
-        wn = float(w @ n)
-        dn = dx * n[0] + dy * n[1] + dz * n[2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = -wn / dn
-        hit = (t > t_min) & (t < best_t) & (t <= t_max)
-        idx = np.flatnonzero(hit)
-        if idx.size == 0:
-            continue
-        th = t[idx]
-        a = float(w @ u) + th * (dx[idx] * u[0] + dy[idx] * u[1] + dz[idx] * u[2])
-        b = float(w @ v) + th * (dx[idx] * v[0] + dy[idx] * v[1] + dz[idx] * v[2])
-        inside = (np.abs(a) <= planes.half_size[i, 0]) & (np.abs(b) <= planes.half_size[i, 1])
-        idx = idx[inside]
-        best_t[idx] = th[inside]
-        best_i[idx] = i
-        best_a[idx] = a[inside]
-        best_b[idx] = b[inside]
-    if ground is not None:
-        n = ground.normal
-        dn = dx * n[0] + dy * n[1] + dz * n[2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (ground.offset - float(o @ n)) / dn
-        hit = (dn < 0) & (t > t_min) & (t < best_t) & (t <= t_max)
-        best_t[hit] = t[hit]
-        best_i[hit] = GROUND_HIT
-    return RayHits(best_t, best_i, best_a, best_b)
 
 
 # ---------------------------------------------------------------- camera rays

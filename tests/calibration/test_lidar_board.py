@@ -1,6 +1,7 @@
-"""LiDAR-side board detection: synthetic 16-beam sweeps (recovery, rejections, hints,
-validation), the helpers (rectangle fit, ring edges, rings from elevation), the simulator
-and one real ACFR VLP-16 sweep."""
+"""LiDAR-side board detection (detect_lidar_board): synthetic 16-beam sweeps (recovery,
+rejections, hints, input validation), the simulator and real ACFR VLP-16 sweeps. The
+helpers have their own test files (rectangle, ring edges, segmentation, candidates,
+settings; the plane fitter in tests/lidarcam/test_plane.py)."""
 
 from __future__ import annotations
 
@@ -12,16 +13,9 @@ from conftest import shared_path
 
 from lidarcam.board import Board
 from lidarcam.calibration.features import CaptureRejected
-from lidarcam.calibration.lidar_board import (
-    LidarBoardSettings,
-    detect_lidar_board,
-    fit_rectangle_2d,
-    rectangle_sdf,
-    ring_edge_points,
-)
-from lidarcam.calibration.plane import fit_plane_ransac, rings_from_elevation, scan_clusters
+from lidarcam.calibration.lidar_board import LidarBoardSettings, detect_lidar_board
 from lidarcam.clouds import PointCloud
-from lidarcam.errors import ConfigError, DataError
+from lidarcam.errors import DataError
 
 BOARD = Board((5, 7), 0.095, (0.61, 0.85))
 VLP16_ELEVATIONS_DEG = np.arange(-15.0, 16.0, 2.0)
@@ -230,6 +224,22 @@ def test_board_on_a_stand_and_a_board_sized_box_on_the_ground():
     assert np.isin(found.indices, np.flatnonzero(hit == 0)).mean() >= 0.98
 
 
+def test_ground_removal_takes_the_floor_and_leaves_the_board():
+    from lidarcam.calibration.lidar_board import _ground_mask
+
+    rng = np.random.default_rng(17)
+    true = board_rect((3.0, 0.5, -0.3), 0.0, 45.0)
+    cloud, hit = sweep([true, *room()], rng)
+    up = np.array([0.0, 0.0, 1.0])
+    mask, (normal, d) = _ground_mask(cloud.xyz, LidarBoardSettings(), up, rng)
+    np.testing.assert_allclose(normal, up, atol=5e-3)
+    assert d == pytest.approx(GROUND_Z, abs=0.01)  # n . p = d, the ground below the sensor
+    assert mask[hit == -1].mean() > 0.99 and not mask[hit == 0].any()
+    high = LidarBoardSettings(ground_min_depth_m=2.0)  # the ground must lie 2 m down: none
+    mask, plane = _ground_mask(cloud.xyz, high, up, rng)
+    assert plane is None and not mask.any()
+
+
 # ---------------------------------------------------------------- rejections
 
 
@@ -337,100 +347,6 @@ def test_invalid_inputs_raise():
         detect_lidar_board(cloud, BOARD, T_lidar_cam_hint=np.zeros((4, 4)))
 
 
-def test_settings_validation():
-    with pytest.raises(ConfigError, match="min_range_m < max_range_m"):
-        LidarBoardSettings(min_range_m=5.0, max_range_m=1.0)
-    with pytest.raises(ConfigError, match="region_lidar"):
-        LidarBoardSettings(region_lidar=((0, 0, 0), (-1, 1, 1)))
-    with pytest.raises(ConfigError, match="plane_threshold_m must be > 0"):
-        LidarBoardSettings(plane_threshold_m=0.0)
-    with pytest.raises(ConfigError, match="min_rings must be >= 1"):
-        LidarBoardSettings(min_rings=0)
-    with pytest.raises(ConfigError, match="edge_compensation"):
-        LidarBoardSettings(edge_compensation=2.0)
-    with pytest.raises(ConfigError, match="unknown settings"):
-        LidarBoardSettings.from_dict({"cluster_tolerance": 0.1})
-    s = LidarBoardSettings.from_dict({"region_lidar": [[0, 0, 0], [1, 1, 1]], "min_rings": 4})
-    assert s.region_lidar == ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)) and s.min_rings == 4
-    assert LidarBoardSettings.from_dict(s.to_dict()) == s
-
-
-# ---------------------------------------------------------------- helpers
-
-
-def test_rectangle_sdf_signs():
-    q = np.array([[0.0, 0.0], [0.5, 0.0], [0.3, 0.0], [0.4, 0.5]])
-    sd = rectangle_sdf(q, np.zeros(2), 0.0, np.array([0.3, 0.4]))
-    np.testing.assert_allclose(sd, [-0.3, 0.2, 0.0, np.hypot(0.1, 0.1)], atol=1e-12)
-
-
-@pytest.mark.parametrize("theta_deg", [0.0, 30.0, 45.0, 100.0])
-def test_fit_rectangle_recovers_pose_from_scan_line_ends(theta_deg):
-    rng = np.random.default_rng(int(theta_deg))
-    half = np.array([0.305, 0.425])
-    theta = np.radians(theta_deg)
-    centre = np.array([0.05, -0.03])
-    rot = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
-    edges, points = [], []
-    for y in np.arange(-0.5, 0.5, 0.07):  # horizontal scan lines
-        xs = np.linspace(-1, 1, 2001)
-        q = np.stack([xs, np.full_like(xs, y)], axis=1) + centre
-        local = (q - centre) @ rot
-        inside = np.all(np.abs(local) <= half, axis=1)
-        if inside.sum() >= 2:
-            run = q[inside]
-            points.append(run)
-            edges += [run[0], run[-1]]
-    edges = np.array(edges) + rng.normal(0, 0.003, (len(edges), 2))
-    fit = fit_rectangle_2d(edges, np.vstack(points), (0.61, 0.85))
-    err = fit.centre - centre
-    if theta_deg == 0.0:  # upright: between the outermost lines, +/- half a line spacing
-        assert abs(err[0]) < 0.005 and abs(err[1]) <= 0.035
-    else:
-        assert np.linalg.norm(err) < 0.01
-    d_theta = (fit.theta_rad - theta + np.pi / 2) % np.pi - np.pi / 2
-    assert abs(np.degrees(d_theta)) < 1.5
-    assert fit.edge_rms_m < 0.01
-
-
-def test_ring_edge_points_compensate_half_a_step():
-    xs = np.arange(0.005, 0.6, 0.01)  # true edges at 0 and 0.6, samples 1 cm apart
-    q = np.concatenate(
-        [np.stack([xs, np.zeros_like(xs)], 1), np.stack([xs, np.full_like(xs, 0.1)], 1)]
-    )
-    rings = np.repeat([0, 1], len(xs))
-    azimuth = -q[:, 0]  # any monotonic order along the ring
-    edges, index, spacing = ring_edge_points(q, azimuth, rings, compensation=0.5)
-    assert edges.shape == (4, 2) and len(index) == 4
-    np.testing.assert_allclose(np.sort(edges[:, 0]), [0.0, 0.0, 0.6, 0.6], atol=1e-9)
-    assert spacing == pytest.approx(0.1)
-
-
-def test_rings_from_elevation_and_scan_clusters():
-    rng = np.random.default_rng(0)
-    el = np.radians(np.repeat(VLP16_ELEVATIONS_DEG, 50) + rng.normal(0, 0.02, 800))
-    az = np.tile(np.radians(np.arange(50) * 0.2), 16)
-    r = 3.0
-    pts = np.stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)], 1)
-    labels = rings_from_elevation(pts, gap_deg=0.3)
-    np.testing.assert_array_equal(labels, np.repeat(np.arange(16), 50))
-    far = pts * 2.0  # same directions, 3 m further: a separate cluster
-    lab, n = scan_clusters(np.vstack([pts, far]), np.radians(1), np.radians(2.5), 0.15)
-    assert n == 2 and len(np.unique(lab[:800])) == 1 and lab[0] != lab[-1]
-    rings = np.tile(np.repeat(np.arange(16), 50), 2)  # scan-line graph, two returns per ray
-    lab_r, n_r = scan_clusters(np.vstack([pts, far]), np.radians(1), np.radians(2.5), 0.15, rings)
-    assert n_r == 2 and np.array_equal(lab_r == lab_r[0], lab == lab[0])
-
-
-def test_ransac_finds_the_dominant_plane():
-    rng = np.random.default_rng(1)
-    plane = np.c_[rng.uniform(-1, 1, (300, 2)), rng.normal(0, 0.005, 300)]
-    clutter = rng.uniform(-1, 1, (100, 3))
-    normal, d, inliers = fit_plane_ransac(np.vstack([plane, clutter]), 0.02, rng)
-    assert abs(abs(normal[2]) - 1) < 1e-3 and abs(d) < 0.01
-    assert inliers[:300].mean() > 0.98 and inliers[300:].mean() < 0.1
-
-
 # ---------------------------------------------------------------- simulator and real data
 
 
@@ -464,21 +380,3 @@ def test_real_vlp16_sweep_matches_the_original_tool():
         theirs = {tuple(p) for p in np.round(target, 4)}
         assert len(ours & theirs) / len(theirs) > 0.95
         assert len(ours & theirs) / len(ours) > 0.95
-
-
-def test_beam_footprint_moves_ring_ends_inward():
-    """A ring across a board 2.5 m away, 0.2 deg azimuth step: thin rays move each end out by
-    half a step (4.36 mm); a 3 mrad beam moves it back in by half its footprint (3.75 mm)."""
-    from lidarcam.calibration.lidar_board import ring_edge_points
-
-    step = np.radians(0.2)
-    azimuth = np.arange(-0.1, 0.1, step)
-    points_q = np.stack([2.5 * np.tan(azimuth), np.zeros_like(azimuth)], axis=1)
-    rings = np.zeros(azimuth.size, dtype=int)
-    thin, _, _ = ring_edge_points(points_q, azimuth, rings, 0.5, 0.0)
-    wide, _, _ = ring_edge_points(points_q, azimuth, rings, 0.5, 3.0e-3)
-    ends = points_q[[0, -1], 0]
-    out_thin = np.abs(np.sort(thin[:, 0])) - np.abs(np.sort(ends))
-    out_wide = np.abs(np.sort(wide[:, 0])) - np.abs(np.sort(ends))
-    np.testing.assert_allclose(out_thin, 4.365e-3, atol=2e-4)
-    np.testing.assert_allclose(out_thin - out_wide, 3.75e-3, atol=2e-4)

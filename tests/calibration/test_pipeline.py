@@ -11,11 +11,10 @@ import numpy as np
 import pytest
 from conftest import shared_path
 
-from lidarcam.calibration.pipeline import CalibrationSettings, calibrate
+from lidarcam.calibration import CalibrationSettings, calibrate
 from lidarcam.cli import main
 from lidarcam.clouds import read_cloud, write_pcd
-from lidarcam.datasets.captures import file_number, find_capture_folder, pair_captures
-from lidarcam.errors import CalibrationError, ConfigError, DataError
+from lidarcam.errors import CalibrationError
 from lidarcam.geometry import transform_difference
 from lidarcam.io import read_yaml, write_yaml
 
@@ -27,59 +26,6 @@ def touch(path: Path) -> Path:
 
 
 # --------------------------------------------------------------------------- pairing
-def test_file_number_is_last_digit_run():
-    assert file_number("pose12_full.pcd") == 12
-    assert file_number("cam2_000034.png") == 34
-    assert file_number("pose01.png") == 1
-    assert file_number("board.png") is None
-
-
-def test_pairing_full_target_and_unpaired(tmp_path):
-    for n in (1, 2, 3, 10):
-        touch(tmp_path / "images" / f"pose{n}.png")
-    for n in (1, 2, 3, 4):
-        touch(tmp_path / "pcd" / f"pose{n}_full.pcd")
-        touch(tmp_path / "pcd" / f"pose{n}_target.pcd")
-    touch(tmp_path / "images" / "notes.txt")  # not an image: ignored
-    touch(tmp_path / "images" / "board.png")  # no number: unpaired with a reason
-    with pytest.raises(ConfigError, match=r"several families .*pose#_full.pcd: 4.*\*_full.pcd"):
-        pair_captures(tmp_path / "images", tmp_path / "pcd")
-    pairs = pair_captures(tmp_path / "images", str(tmp_path / "pcd" / "*_full.pcd"))
-    paired = [p for p in pairs if p.paired]
-    assert [(p.id, p.cloud_path.name) for p in paired] == [
-        ("pose1", "pose1_full.pcd"),
-        ("pose2", "pose2_full.pcd"),
-        ("pose3", "pose3_full.pcd"),
-    ]
-    reasons = {p.id: p.reason for p in pairs if not p.paired}
-    assert reasons["pose10"] == "no cloud with number 10 for image pose10.png"
-    assert reasons["pose4_full"] == "no image with number 4 for cloud pose4_full.pcd"
-    assert "no number in the image file name board.png" in reasons["board"]
-
-
-def test_pairing_errors(tmp_path):
-    with pytest.raises(DataError, match="image directory not found"):
-        pair_captures(tmp_path / "nope", tmp_path)
-    touch(tmp_path / "im" / "a1.png")
-    with pytest.raises(DataError, match="glob matches no file"):
-        pair_captures(tmp_path / "im", str(tmp_path / "pcd" / "*.pcd"))
-    touch(tmp_path / "im" / "a01.png")
-    touch(tmp_path / "pc" / "a1.pcd")
-    with pytest.raises(ConfigError, match="carry the same number 1"):
-        pair_captures(tmp_path / "im", tmp_path / "pc")
-
-
-def test_find_capture_folder(tmp_path):
-    touch(tmp_path / "images" / "pose1.png")
-    touch(tmp_path / "pcd" / "pose1.pcd")
-    touch(tmp_path / "camera_info.yaml")
-    folder = find_capture_folder(tmp_path)
-    assert folder.clouds.name == "pcd" and folder.camera.name == "camera_info.yaml"
-    assert folder.board is None
-    with pytest.raises(DataError, match="expected an images/ and a clouds/"):
-        find_capture_folder(tmp_path / "pcd")
-
-
 def test_cli_bad_paths_one_line_error(tmp_path, capsys):
     rc = main(
         [
@@ -103,16 +49,6 @@ def test_cli_bad_paths_one_line_error(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- simulated
-@pytest.fixture(scope="module")
-def sim_folder(tmp_path_factory) -> Path:
-    from lidarcam.datasets.sim.simulator import SimSettings, simulate_captures
-
-    out = tmp_path_factory.mktemp("sim") / "captures"
-    settings = SimSettings(n_poses=8, seed=3, range_noise_m=0.01, distance_m=(1.5, 3.5))
-    simulate_captures(settings, out, progress=False)
-    return out
-
-
 def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
     from lidarcam.datasets.sim.simulator import read_ground_truth
 
@@ -156,30 +92,6 @@ def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
     assert np.allclose(R, np.array(ext["T_cam_lidar"])[:3, :3], atol=1e-6)
 
 
-def test_image_side_in_worker_processes_same_as_in_one(sim_folder, monkeypatch):
-    import concurrent.futures
-
-    from lidarcam.board import Board
-    from lidarcam.calibration.pipeline import image_sides
-    from lidarcam.camera import CameraModel
-
-    pairs = pair_captures(sim_folder / "images", sim_folder / "clouds")[:3]
-    camera = CameraModel.from_file(sim_folder / "camera.yaml")
-    board = Board.from_file(sim_folder / "board.yaml")
-    one = image_sides(pairs, camera, board, CalibrationSettings(jobs=1))
-    two = image_sides(pairs, camera, board, CalibrationSettings(jobs=2))
-    assert sorted(one) == sorted(two) == [p.id for p in pairs]
-    for k in one:
-        assert one[k][1] is None and np.allclose(one[k][0].corners_px, two[k][0].corners_px)
-
-    def no_pool(*args, **kwargs):
-        raise OSError("no semaphores here")
-
-    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", no_pool)
-    fallback = image_sides(pairs, camera, board, CalibrationSettings(jobs=2))
-    assert all(fallback[k][1] is None for k in one)
-
-
 def test_calibrate_bad_captures_reported_not_fatal(sim_folder, tmp_path):
     from lidarcam.datasets.sim.simulator import read_ground_truth
 
@@ -201,12 +113,18 @@ def test_calibrate_bad_captures_reported_not_fatal(sim_folder, tmp_path):
         tmp_path / "out",
         settings,
     )
-    rows = {c["id"]: c for c in res.report["captures"]}
-    assert not rows["pose2"]["used"] and rows["pose2"]["reason"].startswith("image:")
-    assert rows["pose3"]["reason"] == "no cloud with number 3 for image pose3.png"
-    assert not rows["pose4"]["used"] and rows["pose4"]["reason"].startswith("LiDAR:")
-    assert not rows["pose5"]["used"] and rows["pose5"]["reason"].startswith("cloud:")
-    assert res.report["n_used"] == 4
+    rows = {c.id: c for c in res.report.captures}
+    assert not rows["pose2"].used and rows["pose2"].reason.startswith("image:")
+    assert rows["pose3"].reason == "no cloud with number 3 for image pose3.png"
+    assert not rows["pose4"].used and rows["pose4"].reason.startswith("LiDAR:")
+    assert not rows["pose5"].used and rows["pose5"].reason.startswith("cloud:")
+    assert res.report.n_used == 4
+    assert res.report.reasons == {
+        "image": 1,
+        "no cloud with number 3 for image pose3.png": 1,
+        "LiDAR": 1,
+        "cloud": 1,
+    }
     dt, dr = transform_difference(res.T_cam_lidar, gt["T_cam_lidar"])
     assert dt < 0.02 and dr < 0.5
     assert json.loads((tmp_path / "out" / "report.json").read_text())["n_used"] == 4
@@ -248,30 +166,10 @@ def test_calibrate_board_size_disagreement_is_reported(sim_folder, tmp_path):
             tmp_path / "out",
             settings,
         )
-        text = " ".join(res.report["warnings"])
+        text = " ".join(res.report.warnings)
     except CalibrationError as exc:
         text = str(exc)
     assert "board size" in text or "board's size" in text
-
-
-def test_ring_corrections_apply_and_board_rings():
-    from lidarcam.calibration.features import LidarBoard
-    from lidarcam.calibration.ring_corrections import board_rings
-    from lidarcam.clouds import PointCloud, correct_ring_ranges
-
-    xyz = np.array([[2.0, 0, 0], [0, 3.0, 0], [1.0, 1.0, 1.0], [0, 0, 0]])
-    cloud = PointCloud(xyz, {"ring": np.array([0, 1, 2, 1], np.uint16)})
-    out = correct_ring_ranges(cloud, {0: 0.1, 1: -0.2})
-    assert np.allclose(out.xyz[:2], [[2.1, 0, 0], [0, 2.8, 0]])
-    assert np.allclose(out.xyz[2:], xyz[2:])  # ring 2 has no correction; the origin stays
-    assert out.fields is cloud.fields and np.allclose(cloud.xyz, xyz)  # the input is kept
-    board = LidarBoard(
-        xyz[:3], np.array([1.0, 0, 0]), xyz[0], np.zeros((4, 3)),
-        np.array([[0.1, 3.0, 0], [2.0, 0.05, 0]]), 3, 0.0,
-        indices=np.array([0, 1, 2]),
-    )  # fmt: skip
-    rings, edge_rings = board_rings(cloud, board)
-    assert rings.tolist() == [0, 1, 2] and edge_rings.tolist() == [1, 0]
 
 
 def test_calibrate_estimates_ring_range_offsets(tmp_path):
@@ -304,7 +202,7 @@ def test_calibrate_estimates_ring_range_offsets(tmp_path):
     rings = sorted(corr)
     err = np.array([corr[k] for k in rings]) + bias[rings]
     assert len(rings) >= 8 and np.sqrt(np.mean(err**2)) < 0.008
-    off, on = (results[m].report["mean"] for m in ("off", "on"))
+    off, on = (results[m].report.mean for m in ("off", "on"))
     assert on["rotation_error_deg"] < off["rotation_error_deg"]
     assert on["reprojection_error_px"] < off["reprojection_error_px"]
     dt, dr = transform_difference(results["on"].T_cam_lidar, gt["T_cam_lidar"])
@@ -345,8 +243,8 @@ def test_calibrate_real_vlp16_few_captures(tmp_path):
         tmp_path / "out",
         settings,
     )
-    assert res.report["n_used"] >= 3
-    assert res.report["mean"]["reprojection_error_px"] < 10
+    assert res.report.n_used >= 3
+    assert res.report.mean["reprojection_error_px"] < 10
     # the original tool's result (mean of calibration_quickstart.csv, as T_cam_lidar)
     T_ref = np.array(
         [

@@ -111,7 +111,7 @@ def test_per_table_keeps_sensors_apart(tmp_path):
     assert len(set(merged.row.tolist())) == 6  # rows of different tables stay distinct
 
 
-def test_seed_tables_read(tmp_path):
+def test_shared_wide_and_pairs_tables_read():
     a = read_cone_table(shared_path("data", "cones", "obr_cones_appendix_a.tsv"))
     b = read_cone_table(shared_path("data", "cones", "obr_zed_appendix_b.tsv"))
     assert a.records.sensors == ["Zed", "LiDAR"] and len(a.records) == 38

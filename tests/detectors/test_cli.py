@@ -1,4 +1,4 @@
-"""``detect`` subcommand (through its own parser: wiring into lidarcam.cli is the lead's)."""
+"""The ``detect`` subcommand, through a parser of its own: JSON, drawings, a bad file skipped."""
 
 from __future__ import annotations
 
@@ -6,10 +6,8 @@ import argparse
 import json
 
 import cv2
-import numpy as np
 
 from lidarcam.detectors.cli import add_detect
-from lidarcam.detectors.files import draw_detections
 
 
 def _parse(argv):
@@ -32,11 +30,3 @@ def test_detect_writes_json_and_drawings_and_skips_bad_files(tmp_path, sample_ki
     assert "cannot decode image" in broken["error"]
     drawn = cv2.imread(str(tmp_path / "out" / "000134_detections.png"))
     assert drawn.shape == (370, 1224, 3)
-
-
-def test_draw_detections_leaves_input_untouched():
-    from lidarcam.detectors import Detection
-
-    img = np.zeros((50, 80, 3), np.uint8)
-    out = draw_detections(img, [Detection((10, 10, 40, 30), 0.9, 2, "car")])
-    assert img.sum() == 0 and out[10:31, 10].any()

@@ -436,16 +436,13 @@ def test_bad_images(tmp_path, image, message):
 
 
 def test_weights_listed_as_inputs_are_stripped(tmp_path):
-    from lidarcam.detectors.runtime import _without_initializer_inputs
-
     path = constant_model(tmp_path / "v8.onnx", [yolov8_output([[160, 160, 64, 32]], [[0.9]])])
-    assert _without_initializer_inputs(path) is None  # nothing to strip
     model = onnx.load(str(path))
     init = model.graph.initializer[0]
     model.graph.input.append(helper.make_tensor_value_info(init.name, init.data_type, []))
     old = tmp_path / "old_export.onnx"
     onnx.save(model, str(old))
-    assert _without_initializer_inputs(old) is not None
+    assert len(onnx.load(str(old)).graph.input) == 2  # the image and a weight
     det = load_detector(old, tile="off", names=["a"])
     assert det.session.get_inputs()[0].name == "images" and len(det.session.get_inputs()) == 1
     assert len(det(black(320, 320))) == 1

@@ -1,19 +1,18 @@
-"""Fusion: points into boxes on a ray-cast scene with known truth, the bundled KITTI frames,
-the commands, and bad input."""
+"""Point-to-box association on a ray-cast scene with known truth, bad input; the KITTI
+benchmark on the bundled and the shared frames (its own tests are in tests/bench/)."""
 
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pytest
-from conftest import SAMPLES, shared_path
+from conftest import SAMPLES
 
 from lidarcam.bench.kitti import run_kitti_bench
 from lidarcam.camera import CameraModel
 from lidarcam.cli import main
-from lidarcam.errors import DataError
+from lidarcam.errors import ConfigError, DataError
 from lidarcam.fusion.associate import FusionSettings, fuse_boxes
 from lidarcam.geometry import make_transform, transform_points
 
@@ -111,154 +110,42 @@ def test_box_with_no_points_and_bad_box(rng):
         fuse_boxes(np.full((5, 3), np.nan), [], CAMERA, T_CAM_LIDAR)
 
 
-def test_fuse_command_on_the_bundled_frame(tmp_path, capsys):
-    kitti = SAMPLES / "kitti"
-    code = main(
-        [
-            "fuse",
-            "--kitti",
-            str(kitti),
-            "--frame",
-            "000134",
-            "--boxes",
-            "labels",
-            "--out",
-            str(tmp_path),
-        ]
-    )
-    assert code == 0
-    out = json.loads((tmp_path / "000134.json").read_text())
-    assert out["frame"] == "000134" and out["frame_of_reference"] == "cam0_rect"
-    assert len(out["objects"]) == 15
-    assert set(out["objects"][0]) >= {
-        "box_xyxy",
-        "label",
-        "score",
-        "n_points",
-        "distance_m",
-        "center_m",
-        "reliable",
-    }
-    car = out["objects"][0]  # label: Car at 11.07 m (nearest point of its 3-D box)
-    assert car["label"] == "Car" and abs(car["distance_m"] - 11.07) < 0.35
-    assert (tmp_path / "000134_fusion.png").stat().st_size > 10000
-    assert "wrote" in capsys.readouterr().out
+def test_bad_method_is_a_config_error(rng):
+    points, _ = ray_cast([CAR], rng)
+    with pytest.raises(ConfigError, match="fusion method must be 'cluster' or 'shrink'"):
+        fuse_boxes(points, [], CAMERA, T_CAM_LIDAR, settings=FusionSettings(method="nearest"))
 
 
-def test_fuse_command_errors_are_one_line(tmp_path, capsys):
-    code = main(
-        ["fuse", "--kitti", str(SAMPLES / "kitti"), "--frame", "999999", "--out", str(tmp_path)]
-    )
-    assert code == 2
-    err = capsys.readouterr().err
-    assert "999999.txt: missing for frame 999999" in err and "Traceback" not in err
+def test_result_json_and_box_forms(rng):
+    """Boxes as tuples or as objects with box_xyxy/label/score give the same estimate; the
+    report has the frame, its frame of reference and one entry per box."""
+    points, _ = ray_cast([CAR], rng)
+    box = box_2d(*CAR)
+
+    class Detection:
+        box_xyxy, label, score = box, "Car", 0.7
+
+    as_tuple = fuse_boxes(points, [(*box, "Car", 0.7)], CAMERA, T_CAM_LIDAR)
+    as_object = fuse_boxes(points, [Detection()], CAMERA, T_CAM_LIDAR)
+    report = as_tuple.to_json("f1", "camera")
+    assert report == as_object.to_json("f1", "camera")
+    assert report["frame"] == "f1" and report["frame_of_reference"] == "camera"
+    (obj,) = report["objects"]
+    assert obj["label"] == "Car" and obj["score"] == 0.7 and obj["reliable"]
+    assert obj["distance_m"] == round(as_tuple.objects[0].distance_m, 4)
+    assert len(as_tuple.ground) == len(as_tuple.projection) and as_tuple.ground.any()
+    assert as_tuple.ground_plane_lidar[2] > 0.99  # up = LiDAR z
 
 
-def test_bench_lists_a_bad_frame_and_runs_the_rest(tmp_path):
-    root = tmp_path / "kitti" / "training"
-    shutil.copytree(SAMPLES / "kitti" / "training", root)
-    with open(root / "velodyne" / "000114.bin", "ab") as f:
-        f.write(b"\0" * 6)  # not a multiple of 16 bytes
-    bench = run_kitti_bench(root, progress=False)
-    bad = bench["summary"]["bad_frames"]
-    assert [b["frame"] for b in bad] == ["000114"]
-    assert "not a multiple of 16" in bad[0]["reason"]
-    assert bench["summary"]["frames"] == ["000134"]
-    assert bench["summary"]["n_evaluated"] > 5
-
-
-def test_bench_command_writes_summary_csv_and_figure(tmp_path):
-    assert main(["bench", "kitti", "--kitti", str(SAMPLES / "kitti"), "--out", str(tmp_path)]) == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert set(summary["lidar"]["by_distance"]) == {"0-10", "10-20", "20-40", "40+"}
-    assert (tmp_path / "objects.csv").read_text().startswith("frame,class,")
-    assert (tmp_path / "distance_error.png").exists()
-
-
-def test_kitti_targets_on_the_five_labelled_frames():
-    """The issue's targets: Car/Van/Pedestrian/Cyclist, occlusion <= 1, >= 20 points."""
-    kitti = shared_path("data", "kitti_object")
-    summary = run_kitti_bench(kitti, progress=False)["summary"]
-    stats = summary["lidar"]["all"]
-    assert stats["n"] >= 15
-    assert stats["share_without_estimate"] <= 0.10
-    assert stats["median_abs_distance_error_m"] <= 0.15
-    for cls in ("Car", "Van"):
-        if cls in summary["lidar"]["by_class"]:
-            assert summary["lidar"]["by_class"][cls]["median_center_error_m"] <= 0.5
-
-
-def test_project_command_draws_the_sweep(tmp_path, capsys):
-    assert (
-        main(
-            [
-                "project",
-                "--kitti",
-                str(SAMPLES / "kitti"),
-                "--frame",
-                "000134",
-                "--out",
-                str(tmp_path),
-            ]
-        )
-        == 0
-    )
-    assert (tmp_path / "000134_points.png").stat().st_size > 10000
-    assert "points in the image" in capsys.readouterr().out
-    assert main(["project", "--image", "x.png", "--out", str(tmp_path)]) == 2
-
-
-def test_fuse_any_plate_from_files(tmp_path):
-    """The non-KITTI path: image, sweep, camera.yaml, extrinsics.yaml and a box file."""
-    from lidarcam.datasets.kitti import KittiObject
-    from lidarcam.io import write_yaml
-
-    kitti = KittiObject(SAMPLES / "kitti")
-    calib = kitti.calib("000134")
-    height, width = kitti.image("000134").shape[:2]
-    camera, _ = calib.camera(2, width, height)
-    write_yaml(tmp_path / "camera.yaml", camera.to_dict())
-    write_yaml(tmp_path / "extrinsics.yaml", {"T_cam_lidar": calib.T_cam_velo(2).tolist()})
-    root = SAMPLES / "kitti" / "training"
-    args = [
-        "fuse",
-        "--image",
-        str(root / "image_2" / "000134.png"),
-        "--cloud",
-        str(root / "velodyne" / "000134.bin"),
-        "--camera",
-        str(tmp_path / "camera.yaml"),
-        "--extrinsics",
-        str(tmp_path / "extrinsics.yaml"),
-        "--boxes",
-        str(root / "label_2" / "000134.txt"),
-        "--out",
-        str(tmp_path / "out"),
-    ]
-    assert main(args) == 0
-    plate = json.loads((tmp_path / "out" / "000134.json").read_text())
-    assert plate["frame_of_reference"] == "camera"
-    assert (
-        main(
-            [
-                "fuse",
-                "--kitti",
-                str(SAMPLES / "kitti"),
-                "--frame",
-                "000134",
-                "--out",
-                str(tmp_path / "k"),
-            ]
-        )
-        == 0
-    )
-    kit = json.loads((tmp_path / "k" / "000134.json").read_text())
-    for a, b in zip(plate["objects"], kit["objects"], strict=True):
-        # Same points; cam2_rect and cam0_rect are ~6 cm apart along x.
-        assert a["n_points"] == b["n_points"]
-        assert abs(a["distance_m"] - b["distance_m"]) < 0.1
-    (tmp_path / "extrinsics.yaml").write_text("T_cam_lidar: [[1, 0, 0]]\n")
-    assert main(args) == 2
+def test_box_behind_a_nearer_one_is_flagged(rng):
+    """A far box mostly covered by a nearer object's box is flagged, the nearer one is not."""
+    near = ((8.0, -1.0, -1.7), (12.0, 1.0, 0.0))
+    far = ((25.0, -0.8, -1.7), (29.0, 0.8, -0.2))
+    points, _ = ray_cast([near, far], rng)
+    boxes = [(*box_2d(*near), "Car"), (*box_2d(*far), "Car")]
+    near_obj, far_obj = fuse_boxes(points, boxes, CAMERA, T_CAM_LIDAR).objects
+    assert near_obj.reliable
+    assert not far_obj.reliable and "covered by nearer objects" in far_obj.reason
 
 
 def test_fuse_and_bench_with_the_bundled_detector(tmp_path):
@@ -290,32 +177,3 @@ def test_fuse_and_bench_with_the_bundled_detector(tmp_path):
     det = bench["summary"]["detection"]
     assert det["tp"] > 0 and 0 < det["recall"] <= 1 and 0 < det["precision"] <= 1
     assert bench["summary"]["boxes"] == "detector"
-
-
-def test_plate_frame_applies_the_calibrations_ring_corrections(tmp_path):
-    from lidarcam.clouds import PointCloud, write_pcd
-    from lidarcam.fusion.plate import load_plate_frame
-    from lidarcam.io import write_image, write_yaml
-
-    camera = {
-        "width": 64,
-        "height": 48,
-        "distortion_model": "plumb_bob",
-        "K": [50, 0, 32, 0, 50, 24, 0, 0, 1],
-        "D": [0, 0, 0, 0, 0],
-    }
-    write_yaml(tmp_path / "camera.yaml", camera)
-    write_image(tmp_path / "f.png", np.zeros((48, 64, 3), np.uint8))
-    xyz = np.array([[5.0, 0, 0], [0, 4.0, 0]])
-    write_pcd(tmp_path / "f.pcd", PointCloud(xyz, {"ring": np.array([3, 7], np.uint16)}))
-    ext = {
-        "T_cam_lidar": np.eye(4).tolist(),
-        "lidar_ring_corrections": {"ring": [3, 7], "correction_m": [0.02, -0.01]},
-    }
-    write_yaml(tmp_path / "extrinsics.yaml", ext)
-    files = [tmp_path / n for n in ("f.png", "f.pcd", "camera.yaml", "extrinsics.yaml")]
-    _, cloud, _, T = load_plate_frame(*files)
-    assert np.allclose(cloud.xyz, [[5.02, 0, 0], [0, 3.99, 0]], atol=1e-6)
-    assert np.allclose(T, np.eye(4))
-    write_pcd(tmp_path / "f.pcd", PointCloud(xyz))  # no ring field: left as it is
-    assert np.allclose(load_plate_frame(*files)[1].xyz, xyz)

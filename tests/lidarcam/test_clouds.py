@@ -13,7 +13,7 @@ from lidarcam.clouds import (
     write_bin,
     write_pcd,
 )
-from lidarcam.errors import DataError
+from lidarcam.errors import ConfigError, DataError
 
 
 @pytest.fixture
@@ -121,3 +121,14 @@ def test_real_vlp16_pcd_keeps_ring():
     cloud = read_cloud(path)
     assert len(cloud) == 23969
     assert cloud.fields["ring"].max() == 15
+
+
+def test_bad_settings_are_config_errors_naming_the_file(tmp_path, cloud):
+    path = write_bin(tmp_path / "c.bin", cloud)
+    with pytest.raises(ConfigError, match=r"c\.bin: nonfinite must be 'error' or 'drop'"):
+        read_cloud(path, nonfinite="keep")
+    with pytest.raises(ConfigError, match=r"c\.bin: bin_fields needs 1 names"):
+        read_cloud(path, bin_fields=("intensity", "time"))
+    with pytest.raises(ConfigError, match=r"d\.pcd: data must be ascii, binary or"):
+        write_pcd(tmp_path / "d.pcd", cloud, data="zip")
+    assert not (tmp_path / "d.pcd").exists()

@@ -1,5 +1,6 @@
-"""The capture simulator: LiDAR models, sweeps, rendered images, files, CLI, recovery of the
-true extrinsic from the simulated data."""
+"""Simulation runs: reproducibility, common random numbers, per-beam errors, rendered images
+OpenCV detects, recovery of the true extrinsic, the capture folder and ground-truth files,
+the ``lidarcam simulate`` CLI."""
 
 from __future__ import annotations
 
@@ -12,117 +13,26 @@ import pytest
 from lidarcam.board import Board
 from lidarcam.camera import CameraModel
 from lidarcam.clouds import read_cloud
-from lidarcam.datasets.sim.lidar_models import get_lidar_model, scan_directions
+from lidarcam.datasets.sim.lidar_models import get_lidar_model
+from lidarcam.datasets.sim.scene import R_CAM_LIDAR_AXES
+from lidarcam.datasets.sim.settings import SimSettings
 from lidarcam.datasets.sim.simulator import (
-    R_CAM_LIDAR_AXES,
-    SimSettings,
-    Simulation,
-    count_board_rings,
+    board_features,
+    holds_simulation,
     read_ground_truth,
     simulate_captures,
     simulate_scene,
 )
-from lidarcam.errors import ConfigError
+from lidarcam.errors import ConfigError, DataError
 from lidarcam.geometry import (
-    check_transform,
     invert_transform,
+    make_transform,
     rotation_angle_deg,
     transform_difference,
-    transform_points,
 )
 from lidarcam.io import write_yaml
 
 SB_FLAGS = cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
-
-
-@pytest.fixture(scope="module")
-def vlp16_scene():
-    """Eight VLP-16 + pinhole captures, rendered once for the module."""
-    return simulate_scene(SimSettings(lidar="vlp16", camera="pinhole", n_poses=8, seed=5))
-
-
-# ---------------------------------------------------------------- LiDAR models
-
-
-@pytest.mark.parametrize(
-    "name, beams, lo, hi, columns",
-    [
-        ("vlp16", 16, -15.0, 15.0, 1800),
-        ("rs16", 16, -15.0, 15.0, 1800),
-        ("hdl32", 32, -30.67, 10.67, 2250),
-        ("hdl64", 64, -24.9, 2.0, 2083),
-        ("os1-64", 64, -16.6, 16.6, 1024),
-    ],
-)
-def test_lidar_models_follow_the_data_sheets(name, beams, lo, hi, columns):
-    model = get_lidar_model(name)
-    assert model.n_beams == beams
-    assert model.elevation_range_deg == pytest.approx((lo, hi), abs=0.01)
-    assert model.n_columns == columns
-    assert np.all(np.diff(model.elevations_deg) > 0)  # ring = beam sorted by elevation
-    dirs, ring, time_s = scan_directions(model)
-    assert dirs.shape == (beams * columns, 3)
-    np.testing.assert_allclose(np.linalg.norm(dirs, axis=1), 1.0, atol=1e-12)
-    elevation = np.degrees(np.arcsin(dirs[:, 2]))
-    np.testing.assert_allclose(elevation, np.asarray(model.elevations_deg)[ring], atol=1e-9)
-    assert time_s.min() == 0.0 and time_s.max() < 1.0 / model.rate_hz
-
-
-def test_hdl64_has_two_blocks_of_beams():
-    spacing = np.diff(get_lidar_model("hdl64").elevations_deg)
-    assert spacing.min() == pytest.approx(1 / 3, abs=0.01)  # upper block
-    assert spacing.max() == pytest.approx(0.52, abs=0.02)  # lower block
-    assert get_lidar_model("OS1_64").name == "os1-64"
-
-
-def test_unknown_lidar_is_a_config_error():
-    with pytest.raises(ConfigError, match="unknown LiDAR model 'vlp32'"):
-        get_lidar_model("vlp32")
-
-
-# ---------------------------------------------------------------- settings
-
-
-@pytest.mark.parametrize(
-    "kwargs, match",
-    [
-        ({"lidar": "velo"}, "unknown LiDAR model"),
-        ({"camera": "stereo"}, "camera must be 'pinhole' or 'fisheye'"),
-        ({"n_poses": 0}, "n_poses must be >= 1"),
-        ({"range_noise_m": 2.0}, "standard deviation in metres"),
-        ({"distance_m": (3.0, 2.0)}, "distance_m must be"),
-        ({"max_tilt_deg": 85.0}, "max_tilt_deg"),
-        ({"pose_fov": "wide"}, "pose_fov must be"),
-        ({"supersample": 0}, "supersample must be"),
-        ({"exposure_jitter": 0.7}, "exposure_jitter"),
-        ({"beam_range_bias_sigma_m": -0.1}, "beam_range_bias_sigma_m"),
-        ({"T_cam_lidar": ((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0))}, "4 rows of 4"),
-        ({"T_cam_lidar": tuple(tuple(r) for r in np.diag([2.0, 2.0, 2.0, 1.0]))}, "not a rotation"),
-    ],
-)
-def test_bad_settings_raise_config_errors(kwargs, match):
-    with pytest.raises(ConfigError, match=match):
-        SimSettings(**kwargs)
-
-
-def test_settings_round_trip_and_noise_default():
-    settings = SimSettings(lidar="hdl32", n_poses=3, seed=9, distance_m=(2.5, 5.0))
-    assert SimSettings.from_dict(settings.to_dict()) == settings
-    assert settings.noise_m == get_lidar_model("hdl32").range_accuracy_m
-    assert SimSettings(range_noise_m=0.01).noise_m == 0.01
-    with pytest.raises(ConfigError, match="unknown simulation settings"):
-        SimSettings.from_dict({"lidar": "vlp16", "beams": 16})
-
-
-def test_default_extrinsic_is_a_realistic_plate():
-    for seed in range(5):
-        sim = Simulation.prepare(SimSettings(n_poses=1, seed=seed, render_images=False))
-        T = check_transform(sim.T_cam_lidar)
-        assert 0.10 <= np.linalg.norm(T[:3, 3]) <= 0.30
-        assert 1.0 < rotation_angle_deg(T[:3, :3], R_CAM_LIDAR_AXES) < 8.0
-
-
-# ---------------------------------------------------------------- LiDAR sweeps
 
 
 def test_same_seed_same_captures_other_seed_other_captures():
@@ -159,44 +69,6 @@ def test_fewer_poses_are_a_prefix_and_noise_levels_share_their_draws():
     np.testing.assert_allclose(r_loud - r_true, 2 * (r_quiet - r_true), atol=1e-9)
 
 
-def test_board_indices_are_exactly_the_points_on_the_board():
-    scene = simulate_scene(SimSettings(n_poses=3, seed=2, range_noise_m=0.0, render_images=False))
-    board = scene.board
-    half = np.asarray(board.board_size_m) / 2
-    for cap in scene.captures:
-        local = transform_points(invert_transform(cap.T_lidar_board), cap.cloud.xyz)
-        local[:, :2] -= board.board_center[:2]
-        on_rect = (np.abs(local[:, 0]) <= half[0] + 1e-6) & (np.abs(local[:, 1]) <= half[1] + 1e-6)
-        on_plane = np.abs(local[:, 2]) < 1e-6
-        expected = np.flatnonzero(on_rect & on_plane)
-        np.testing.assert_array_equal(cap.board_indices, expected)
-        assert cap.board_indices.dtype == np.int64 and cap.board_indices.size > 50
-
-
-def test_board_points_scatter_by_the_range_noise(vlp16_scene):
-    sigma = vlp16_scene.simulation.settings.noise_m  # data sheet: 3 cm
-    residuals = []
-    for cap in vlp16_scene.captures:
-        local = transform_points(invert_transform(cap.T_lidar_board), cap.cloud.xyz)
-        residuals.append(local[cap.board_indices, 2])
-    residuals = np.concatenate(residuals)
-    # Noise is along the ray; the board is seen within ~65 deg of face-on.
-    assert 0.4 * sigma < residuals.std() < 1.05 * sigma
-    assert abs(residuals.mean()) < 0.2 * sigma
-
-
-def test_vlp16_sees_at_least_four_rings_on_every_board(vlp16_scene):
-    model = get_lidar_model("vlp16")
-    for cap in vlp16_scene.captures:
-        assert cap.n_board_rings >= 4
-        assert count_board_rings(model, vlp16_scene.board, cap.T_lidar_board) >= 4
-        rings = cap.cloud.fields["ring"][cap.board_indices]
-        assert rings.dtype == np.uint16
-        xyz = cap.cloud.xyz[cap.board_indices]
-        elevation = np.degrees(np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
-        np.testing.assert_allclose(elevation, np.asarray(model.elevations_deg)[rings], atol=0.5)
-
-
 def test_per_beam_elevation_offsets_are_recorded_and_used(tmp_path):
     settings = SimSettings(n_poses=1, seed=6, beam_elevation_sigma_deg=0.2, range_noise_m=0.0)
     settings = dataclasses.replace(settings, render_images=False)
@@ -222,38 +94,6 @@ def test_per_beam_range_biases_shift_each_ring():
     )
     np.testing.assert_allclose(shift, bias[ring], atol=1e-9)
     assert b.simulation.ground_truth([])["lidar"]["range_bias_m"][0] == round(bias[0], 6)
-
-
-def test_board_is_brighter_than_clutter_and_ground_darkest(vlp16_scene):
-    cap = vlp16_scene.captures[0]
-    intensity = cap.cloud.fields["intensity"]
-    board = np.zeros(len(cap.cloud), bool)
-    board[cap.board_indices] = True
-    below = cap.cloud.xyz[:, 2] < -vlp16_scene.simulation.settings.lidar_height_m + 0.1
-    assert np.median(intensity[board]) > 2 * np.median(intensity[~board & ~below])
-    assert np.median(intensity[below]) < np.median(intensity[~board & ~below])
-
-
-def test_common_pose_fov_gives_the_same_poses_for_every_model():
-    poses = {}
-    for name in ("vlp16", "hdl32", "hdl64", "os1-64"):
-        settings = SimSettings(lidar=name, n_poses=4, seed=3, pose_fov="common")
-        poses[name] = Simulation.prepare(settings).poses_T_cam_board
-    for name in poses:
-        for a, b in zip(poses["vlp16"], poses[name]):
-            np.testing.assert_array_equal(a, b)
-    scene = simulate_scene(
-        SimSettings(lidar="hdl64", n_poses=4, seed=3, pose_fov="common", render_images=False)
-    )
-    assert min(c.n_board_rings for c in scene.captures) >= 10  # 64 beams, all on the board
-
-
-def test_board_normals_are_diverse(vlp16_scene):
-    normals = np.array([c.T_cam_board[:3, 2] for c in vlp16_scene.captures])
-    angles = np.degrees(np.arccos(np.clip(normals @ normals.T, -1, 1)))
-    assert angles[np.triu_indices(len(normals), 1)].min() >= 4.0 - 1e-9
-    distances = [np.linalg.norm(c.T_cam_board[:3, 3]) for c in vlp16_scene.captures]
-    assert 2.0 <= min(distances) and max(distances) <= 6.0
 
 
 # ---------------------------------------------------------------- images
@@ -298,15 +138,6 @@ def test_fisheye_image_has_the_acfr_size_and_detectable_corners():
         assert ok
         corners = _match_order(corners.reshape(-1, 2), cap.corners_px)
         assert np.median(np.linalg.norm(corners - cap.corners_px, axis=1)) < 0.3
-
-
-def test_ground_truth_board_frame_is_canonical(vlp16_scene):
-    """x towards the image right, y down, z away from the camera (as image_board picks)."""
-    for cap in vlp16_scene.captures:
-        R, t = cap.T_cam_board[:3, :3], cap.T_cam_board[:3, 3]
-        assert R[:, 2] @ t > 0 and R[0, 0] + R[1, 1] > 0
-        assert cap.corners_px[4, 0] > cap.corners_px[0, 0]  # +x to the right
-        assert cap.corners_px[30, 1] > cap.corners_px[0, 1]  # +y down
 
 
 # ---------------------------------------------------------------- recovering the truth
@@ -444,3 +275,27 @@ def test_cli_simulate_smoke(tmp_path, capsys):
         == 2
     )
     assert "unknown simulation settings ['beams']" in capsys.readouterr().err
+
+
+def test_board_features_in_a_sensor_frame():
+    board = SimSettings().board
+    T = make_transform(np.eye(3), [0.0, 0.0, 3.0])  # board 3 m ahead, facing the sensor
+    f = board_features(board, T, "cam")
+    np.testing.assert_allclose(f["board_center_cam"], board.board_center + [0.0, 0.0, 3.0])
+    np.testing.assert_allclose(f["board_normal_cam"], [0.0, 0.0, -1.0])  # towards the sensor
+    assert f["board_corners_cam"].shape == (4, 3)
+    np.testing.assert_allclose(f["board_corners_cam"].mean(axis=0), f["board_center_cam"])
+
+
+def test_holds_simulation_and_malformed_ground_truth(tmp_path):
+    assert not holds_simulation(tmp_path)
+    (tmp_path / "images").mkdir()
+    assert holds_simulation(tmp_path)
+    with pytest.raises(DataError, match="ground_truth.yaml"):
+        read_ground_truth(tmp_path)
+    write_yaml(tmp_path / "ground_truth.yaml", {"poses": []})
+    with pytest.raises(DataError, match="expected a mapping with T_cam_lidar and poses"):
+        read_ground_truth(tmp_path)
+    write_yaml(tmp_path / "ground_truth.yaml", {"T_cam_lidar": [1, 2], "poses": []})
+    with pytest.raises(DataError, match="malformed ground truth"):
+        read_ground_truth(tmp_path)

@@ -1,7 +1,8 @@
-"""Point-cloud helpers for finding planar targets: planes (RANSAC, least squares),
-Euclidean clustering, scan rings from elevation angles, in-plane 2-D coordinates.
+"""Segmentation of a spinning-LiDAR sweep: Euclidean and scan-line clustering, scan rings
+from elevation angles, azimuth and elevation of points.
 
-Pure functions on arrays; points are (N, 3) float64 metres in one frame (the LiDAR's).
+Pure functions on arrays; points are (N, 3) float64 metres in the sensor's frame (sensor at
+the origin).
 """
 
 from __future__ import annotations
@@ -10,86 +11,6 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
-
-
-def fit_plane_lsq(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares plane through (N >= 3, 3) points: unit normal n (3,) and d with n . p = d.
-
-    The normal is the smallest singular vector of the centred points (total least squares);
-    its sign is arbitrary (see :func:`orient_normal`).
-    """
-    centroid = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - centroid, full_matrices=False)
-    normal = vt[2]
-    return normal, float(normal @ centroid)
-
-
-def orient_normal(normal: np.ndarray, d: float, towards: np.ndarray) -> tuple[np.ndarray, float]:
-    """Flip (n, d) so that the point ``towards`` (3,) lies on the positive side (n . p > d)."""
-    if normal @ towards - d < 0:
-        return -normal, -d
-    return normal, d
-
-
-def fit_plane_ransac(
-    points: np.ndarray,
-    threshold_m: float,
-    rng: np.random.Generator,
-    n_iterations: int = 200,
-    max_eval_points: int = 3000,
-    axis: np.ndarray | None = None,
-    max_tilt_deg: float = 90.0,
-    sample_mask: np.ndarray | None = None,
-) -> tuple[np.ndarray, float, np.ndarray] | None:
-    """RANSAC plane, vectorised: all hypotheses are scored at once on a random subset.
-
-    Args:
-        points: (N, 3) float64 metres.
-        threshold_m: inlier distance to the plane (metres).
-        rng: seeded generator (the result is deterministic for a given seed).
-        n_iterations: number of 3-point hypotheses.
-        max_eval_points: hypotheses are scored on at most this many random points.
-        axis: optional (3,) unit vector; with ``max_tilt_deg`` < 90, only planes whose
-            normal is within ``max_tilt_deg`` of +/- ``axis`` are accepted (ground planes).
-        sample_mask: optional (N,) bool: draw the 3 sample points only from these points.
-
-    Returns:
-        ``(normal (3,), d, inliers (N,) bool)`` refined by least squares on the inliers
-        (then inliers recomputed), or None when fewer than 3 points or no valid hypothesis.
-    """
-    n = len(points)
-    pool = np.flatnonzero(sample_mask) if sample_mask is not None else np.arange(n)
-    if n < 3 or len(pool) < 3:
-        return None
-    sample = pool[rng.integers(0, len(pool), size=(n_iterations, 3))]
-    p0, p1, p2 = points[sample[:, 0]], points[sample[:, 1]], points[sample[:, 2]]
-    normals = np.cross(p1 - p0, p2 - p0)
-    norms = np.linalg.norm(normals, axis=1)
-    ok = norms > 1e-9
-    normals = normals[ok] / norms[ok, None]
-    p0 = p0[ok]
-    if axis is not None and max_tilt_deg < 90.0:
-        cos_tilt = np.abs(normals @ np.asarray(axis, dtype=np.float64))
-        keep = cos_tilt >= np.cos(np.radians(max_tilt_deg))
-        normals, p0 = normals[keep], p0[keep]
-    if len(normals) == 0:
-        return None
-    d = np.einsum("ij,ij->i", normals, p0)
-    eval_idx = np.arange(n) if n <= max_eval_points else rng.integers(0, n, max_eval_points)
-    dist = np.abs(points[eval_idx] @ normals.T - d)  # (M, K)
-    best = int(np.argmax((dist < threshold_m).sum(axis=0)))
-    normal, d_best = normals[best], float(d[best])
-    inliers = np.abs(points @ normal - d_best) < threshold_m
-    for _ in range(2):  # least-squares refinement on the inliers
-        if inliers.sum() < 3:
-            break
-        refined, d_ref = fit_plane_lsq(points[inliers])
-        if axis is not None and max_tilt_deg < 90.0:
-            if abs(refined @ axis) < np.cos(np.radians(max_tilt_deg)):
-                break
-        normal, d_best = refined, d_ref
-        inliers = np.abs(points @ normal - d_best) < threshold_m
-    return normal, d_best, inliers
 
 
 def euclidean_clusters(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, int]:
@@ -242,16 +163,9 @@ def rings_from_elevation(points: np.ndarray, gap_deg: float) -> np.ndarray:
     return labels
 
 
-def plane_basis(normal: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
-    """(2, 3) orthonormal in-plane axes (e1, e2) with e1 x e2 = normal.
-
-    e2 is ``up`` projected into the plane (the "vertical" of the plane), e1 is horizontal.
-    Falls back to the x axis when the plane is perpendicular to ``up``.
-    """
-    e2 = up - (up @ normal) * normal
-    if np.linalg.norm(e2) < 1e-6:
-        alt = np.array([1.0, 0.0, 0.0])
-        e2 = alt - (alt @ normal) * normal
-    e2 = e2 / np.linalg.norm(e2)
-    e1 = np.cross(e2, normal)
-    return np.stack([e1, e2])
+def ring_labels(points: np.ndarray, ring_field: np.ndarray | None, gap_deg: float) -> np.ndarray:
+    """(N,) int64 ring labels: the ``ring`` field when given, else
+    :func:`rings_from_elevation` of the (N, 3) points with ``gap_deg``."""
+    if ring_field is not None:
+        return ring_field.astype(np.int64)
+    return rings_from_elevation(points, gap_deg)

@@ -1,0 +1,368 @@
+"""Per-capture feature extraction of a calibration run: the board in each image (in worker
+processes) and in each cloud (guided by an early extrinsic once enough captures have
+features), each capture's outcome (features or the reason it failed), and a second LiDAR
+pass guided by a solution from many captures.
+"""
+
+from __future__ import annotations
+
+import inspect
+import logging
+import os
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from lidarcam.board import Board
+from lidarcam.camera import CameraModel
+from lidarcam.errors import CalibrationError, ConfigError, DataError
+from lidarcam.geometry import invert_transform, transform_points
+
+from .extrinsic import solve_extrinsic
+from .features import CaptureFeatures, CaptureRejected
+from .settings import CalibrationSettings
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class CaptureOutcome:
+    """What happened to one capture on its way to the solver."""
+
+    id: str
+    image_path: Path | None
+    cloud_path: Path | None
+    reason: str | None = None
+    features: CaptureFeatures | None = None
+    cloud: object | None = None  # the PointCloud, kept for the second LiDAR pass and overlays
+    image_board: object | None = None  # the ImageBoard when the image side succeeded
+    seconds: float = 0.0
+
+
+def call_detector(fn, *args, **hints):
+    """Call a detector with the optional keyword hints it accepts."""
+    params = inspect.signature(fn).parameters
+    accepted = {k: v for k, v in hints.items() if k in params}
+    return fn(*args, **accepted)
+
+
+def detect_lidar_side(
+    cloud, board, image_board, settings, source, T_lidar_cam_guess, fallback: bool = True
+):
+    """LiDAR board detection; with a guess of the extrinsic, first inside a box around where
+    the image says the board is (about 20x faster on a full sweep), then on the whole sweep
+    when that fails."""
+    from .lidar_board import LidarBoardSettings, detect_lidar_board
+
+    base = settings.lidar if settings.lidar is not None else LidarBoardSettings()
+    if T_lidar_cam_guess is not None:
+        centre = transform_points(T_lidar_cam_guess, image_board.center_cam[None])[0]
+        r = 0.5 * float(np.hypot(*board.board_size_m)) + settings.guide_margin_m
+        guided = replace(base, region_lidar=(tuple(centre - r), tuple(centre + r)))
+        try:
+            return call_detector(
+                detect_lidar_board,
+                cloud,
+                board,
+                guided,
+                source=source,
+                board_hint_lidar=centre,
+                T_lidar_cam_hint=T_lidar_cam_guess,
+            )
+        except CaptureRejected as exc:
+            if not fallback:
+                raise CaptureRejected(
+                    f"no board where the image and the extrinsic put it ({exc.reason})"
+                ) from exc
+            log.debug(
+                "%s: guided LiDAR detection failed (%s), trying the whole sweep", source, exc.reason
+            )
+    return call_detector(detect_lidar_board, cloud, board, base, source=source)
+
+
+def lidar_side(
+    out: CaptureOutcome, board: Board, settings, T_lidar_cam_guess=None, fallback: bool = True
+) -> None:
+    """Detect the LiDAR board of a capture whose image side succeeded (sets features or
+    reason in place); ``fallback``: search the whole sweep when the guided search fails."""
+    out.features = None
+    try:
+        lidar_board = detect_lidar_side(
+            out.cloud,
+            board,
+            out.image_board,
+            settings,
+            str(out.cloud_path or out.id),
+            T_lidar_cam_guess,
+            fallback,
+        )
+        out.features = CaptureFeatures(out.id, out.image_board, lidar_board)
+        out.reason = None
+    except CaptureRejected as exc:  # a DataError: caught first
+        out.reason = f"LiDAR: {exc.reason}"
+    except (DataError, ConfigError) as exc:
+        out.reason = f"cloud: {exc}"
+
+
+def process_arrays(
+    capture_id: str,
+    image_bgr: np.ndarray,
+    cloud,
+    camera: CameraModel,
+    board: Board,
+    settings: CalibrationSettings,
+    T_lidar_cam_guess: np.ndarray | None = None,
+    image_path: Path | None = None,
+    cloud_path: Path | None = None,
+) -> CaptureOutcome:
+    """Image side then LiDAR side of one in-memory capture (image (H, W, 3) uint8 BGR,
+    cloud a PointCloud in the LiDAR frame) -> CaptureOutcome (features or reason)."""
+    t0 = time.perf_counter()
+    out = CaptureOutcome(capture_id, image_path, cloud_path, cloud=cloud)
+    out.image_board, out.reason = image_side(
+        image_bgr, camera, board, settings, str(image_path or capture_id)
+    )
+    if out.reason is None:
+        lidar_side(out, board, settings, T_lidar_cam_guess)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def image_side(image_bgr, camera: CameraModel, board: Board, settings, source: str):
+    """The board in one image: ``(ImageBoard, None)`` or ``(None, reason)``."""
+    from .image_board import detect_image_board
+
+    try:
+        camera.check_image(image_bgr, source)
+        found = call_detector(
+            detect_image_board,
+            image_bgr,
+            camera,
+            board,
+            source=source,
+            **({"settings": settings.image} if settings.image is not None else {}),
+        )
+        return found, None
+    except CaptureRejected as exc:  # a DataError: caught first
+        return None, f"image: {exc.reason}"
+    except (DataError, ConfigError) as exc:
+        return None, f"image: {exc}"
+
+
+def _image_file_side(pair, camera, board, settings):
+    """:func:`image_side` of a capture's image file -> (ImageBoard | None, reason | None,
+    seconds); a worker-process task (everything in and out pickles)."""
+    from lidarcam.io import read_image
+
+    t0 = time.perf_counter()
+    try:
+        image = read_image(pair.image_path)
+    except DataError as exc:
+        return None, f"image: {exc}", time.perf_counter() - t0
+    found, reason = image_side(image, camera, board, settings, str(pair.image_path))
+    return found, reason, time.perf_counter() - t0
+
+
+def image_sides(pairs, camera, board, settings) -> dict[str, tuple]:
+    """The image side of every paired capture, in ``settings.jobs`` worker processes
+    (the chessboard search is most of a capture's time and the images are independent).
+    Returns {capture id: (ImageBoard | None, reason | None, seconds)}."""
+    todo = [p for p in pairs if not p.reason]
+    jobs = settings.jobs or min(os.cpu_count() or 1, 4)
+    jobs = max(1, min(jobs, len(todo)))
+    out: dict[str, tuple] = {}
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                futures = {
+                    pool.submit(_image_file_side, p, camera, board, settings): p.id for p in todo
+                }
+                for k, fut in enumerate(as_completed(futures), 1):
+                    out[futures[fut]] = fut.result()
+                    _log_image(k, len(todo), futures[fut], out[futures[fut]])
+            return out
+        except (OSError, BrokenProcessPool) as exc:  # no worker processes here: go on in one
+            log.warning("image side: worker processes failed (%s); continuing in one", exc)
+    for k, p in enumerate([p for p in todo if p.id not in out], len(out) + 1):
+        out[p.id] = _image_file_side(p, camera, board, settings)
+        _log_image(k, len(todo), p.id, out[p.id])
+    return out
+
+
+def _log_image(k: int, n: int, capture_id: str, result: tuple) -> None:
+    found, reason, seconds = result
+    if reason:
+        log.info("[%d/%d] %s: image: skipped: %s", k, n, capture_id, reason.removeprefix("image: "))
+    else:
+        log.info(
+            "[%d/%d] %s: image board ok (PnP rms %.2f px) in %.2f s",
+            k,
+            n,
+            capture_id,
+            found.reprojection_rms_px,
+            seconds,
+        )
+
+
+def process_capture(
+    pair,
+    camera: CameraModel,
+    board: Board,
+    settings: CalibrationSettings,
+    T_lidar_cam_guess: np.ndarray | None = None,
+    image_result: tuple | None = None,
+) -> CaptureOutcome:
+    """Read one paired capture's files and run :func:`process_arrays` on them; with
+    ``image_result`` (from :func:`image_sides`), only the cloud is read and searched."""
+    from lidarcam.clouds import read_cloud
+    from lidarcam.io import read_image
+
+    out = CaptureOutcome(pair.id, pair.image_path, pair.cloud_path, reason=pair.reason)
+    if pair.reason:
+        return out
+    if image_result is not None:
+        out.image_board, out.reason, out.seconds = image_result
+        if out.reason:
+            return out
+    else:
+        try:
+            image = read_image(pair.image_path)
+        except DataError as exc:
+            out.reason = f"image: {exc}"
+            return out
+    try:
+        cloud = read_cloud(pair.cloud_path, nonfinite="drop")
+    except DataError as exc:
+        out.reason = f"cloud: {exc}"
+        return out
+    if image_result is None:
+        return process_arrays(
+            pair.id,
+            image,
+            cloud,
+            camera,
+            board,
+            settings,
+            T_lidar_cam_guess,
+            pair.image_path,
+            pair.cloud_path,
+        )
+    t0 = time.perf_counter()
+    out.cloud = cloud
+    lidar_side(out, board, settings, T_lidar_cam_guess)
+    out.seconds += time.perf_counter() - t0
+    return out
+
+
+def _log_outcome(k: int, n: int, o: CaptureOutcome) -> None:
+    if o.reason:
+        log.info("[%d/%d] %s: skipped: %s", k, n, o.id, o.reason)
+        return
+    li, im = o.features.lidar, o.features.image
+    log.info(
+        "[%d/%d] %s: image board ok (PnP rms %.2f px), LiDAR board ok (%d points on %d rings, "
+        "%.3f x %.3f m) in %.2f s",
+        k,
+        n,
+        o.id,
+        im.reprojection_rms_px,
+        len(li.points),
+        li.n_rings,
+        li.size_m[0],
+        li.size_m[1],
+        o.seconds,
+    )
+
+
+def extract_all(captures, camera, board, settings) -> list[CaptureOutcome]:
+    """Features of every capture, with the guided LiDAR detection once enough captures have
+    features (see ``CalibrationSettings.guide_*``).
+
+    Args:
+        captures: iterable of callables ``f(T_lidar_cam_guess) -> CaptureOutcome`` (one per
+            capture), so files can be read lazily.
+    """
+    outcomes: list[CaptureOutcome] = []
+    guess, next_guess = None, settings.guide_after
+    captures = list(captures)
+    for k, make in enumerate(captures, 1):
+        o = make(guess)
+        outcomes.append(o)
+        _log_outcome(k, len(captures), o)
+        n_ok = sum(x.features is not None for x in outcomes)
+        if settings.guide_lidar and o.features is not None and n_ok >= max(next_guess, 3):
+            new_guess = _guess(outcomes, camera, board, settings)
+            guess = guess if new_guess is None else new_guess
+            next_guess *= 2
+    return outcomes
+
+
+def second_pass(outcomes, T_cam_lidar, board, settings) -> int:
+    """Re-detect every capture's LiDAR board guided by ``T_cam_lidar`` (a solution from
+    many captures): captures detected before the first guess, or on the wrong object, get
+    the same guided treatment as the rest; a board not found where the image and the
+    solution put it is reported as such (no whole-sweep fallback). Returns how many
+    captures changed."""
+    T_lidar_cam = invert_transform(T_cam_lidar)
+    changed = 0
+    for o in outcomes:
+        if o.image_board is None or o.cloud is None:
+            continue
+        before = o.features
+        lidar_side(o, board, settings, T_lidar_cam, fallback=False)
+        after = o.features
+        if (before is None) != (after is None) or (
+            before is not None
+            and np.linalg.norm(after.lidar.center_lidar - before.lidar.center_lidar) > 1e-3
+        ):
+            changed += 1
+    return changed
+
+
+def _guess(outcomes, camera, board, settings) -> np.ndarray | None:
+    """A quick extrinsic (as T_lidar_cam) from the captures so far, or None if it fails."""
+    feats = [o.features for o in outcomes if o.features is not None]
+    try:
+        res = solve_extrinsic(feats, camera, board, replace(settings.solver, joint=False))
+    except CalibrationError:
+        return None
+    return invert_transform(res.T_cam_lidar)
+
+
+def board_size_warning(outcomes, board: Board, tol_m: float) -> str | None:
+    sizes = np.array(
+        [o.features.lidar.size_m for o in outcomes if o.features is not None], dtype=np.float64
+    ).reshape(-1, 2)
+    sizes = sizes[np.isfinite(sizes).all(axis=1)]
+    if sizes.shape[0] < 3:
+        return None
+    med = np.median(sizes, axis=0)
+    expected = np.array(board.board_size_m)
+    if np.abs(med - expected).max() > tol_m:
+        return (
+            f"board size: board.yaml says {expected[0]:.3f} x {expected[1]:.3f} m but the LiDAR "
+            f"measures {med[0]:.3f} x {med[1]:.3f} m (median of {sizes.shape[0]} captures): "
+            "check board_size_m in board.yaml"
+        )
+    return None
+
+
+def failure_summary(outcomes) -> str:
+    """One line: failed captures grouped by reason."""
+    groups: dict[str, list[str]] = {}
+    for o in outcomes:
+        if o.reason:
+            key = o.reason
+            for path in (o.image_path, o.cloud_path):  # group "same reason, other file"
+                key = key.replace(f"{path}: ", "") if path else key
+            groups.setdefault(key, []).append(o.id)
+    parts = []
+    for reason, ids in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        shown = ", ".join(ids[:6]) + (f" and {len(ids) - 6} more" if len(ids) > 6 else "")
+        parts.append(f"{shown}: {reason}")
+    return "; ".join(parts)

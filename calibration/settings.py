@@ -1,0 +1,130 @@
+"""Typed settings of a calibration run, with their defaults in one place: the extrinsic
+solver's (:class:`SolverSettings`) and the whole run's (:class:`CalibrationSettings`, dumped
+into ``extrinsics.yaml``)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from lidarcam.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Weights, loss and rejection thresholds of the extrinsic solve (defaults in one place).
+
+    Attributes:
+        point_sigma_m, edge_sigma_m, corner_sigma_m, pixel_sigma_px: initial residual sigmas
+            and (x ``sigma_floor_fraction``) the floors of the re-estimated ones.
+        use_edges, use_corners, use_pixels: include those terms (plane is always in).
+        loss, f_scale: ``scipy.optimize.least_squares`` robust loss and its scale in sigmas.
+        max_points_per_capture: LiDAR board points per capture used in the plane term
+            (evenly subsampled beyond it, for speed).
+        reestimate_sigmas: solve twice, re-estimating the sigmas from the first residuals.
+        reject_outliers, reject_k_mad: reject captures whose error exceeds
+            median + k * 1.4826 * MAD of the others (and the absolute floors below).
+        reject_floor_*: errors below these never reject a capture.
+        max_reject_fraction: at most this fraction of the captures is rejected.
+        min_captures: fewer usable captures raise CalibrationError.
+        diversity_min: warn when the boards' normals spread less than this (smallest singular
+            value of the stacked unit normals / sqrt(n); ~ sine of the typical tilt).
+        joint: after rejection, refine the extrinsic together with every board pose from the
+            image corners and the LiDAR terms (:func:`.joint.refine_joint`; ~1.5 s more for 40
+            captures; better where PnP's depth/tilt is the limit, e.g. boards far away).
+    """
+
+    point_sigma_m: float = 0.02
+    edge_sigma_m: float = 0.03
+    corner_sigma_m: float = 0.05
+    pixel_sigma_px: float = 20.0
+    sigma_floor_fraction: float = 0.1
+    use_edges: bool = True
+    use_corners: bool = True
+    use_pixels: bool = False
+    loss: str = "huber"
+    f_scale: float = 2.5
+    max_points_per_capture: int = 500
+    reestimate_sigmas: bool = True
+    reject_outliers: bool = True
+    reject_k_mad: float = 4.0
+    reject_floor_translation_m: float = 0.05
+    reject_floor_rotation_deg: float = 2.0
+    reject_floor_reprojection_px: float = 10.0
+    reject_floor_plane_rms_m: float = 0.03
+    max_reject_fraction: float = 0.4
+    min_captures: int = 3
+    diversity_min: float = 0.1
+    joint: bool = True
+
+    def __post_init__(self):
+        for name in ("point_sigma_m", "edge_sigma_m", "corner_sigma_m", "pixel_sigma_px"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"solver: {name} must be positive")
+        if self.loss not in ("linear", "huber", "soft_l1", "cauchy", "arctan"):
+            raise ConfigError(f"solver: unknown loss {self.loss!r}")
+        if self.min_captures < 3:
+            raise ConfigError("solver: min_captures must be >= 3 (3 non-parallel boards)")
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """Settings of one calibration run (dumped into ``extrinsics.yaml``).
+
+    Attributes:
+        solver: extrinsic solver settings.
+        image, lidar: settings objects of the image / LiDAR board detectors (None = theirs).
+        leave_one_out: compute the errors of each used capture under a fit without it.
+        figures: write the error bar charts and the coverage plot.
+        overlays: write one overlay image per capture with features (``overlays/``).
+        overlay_scale: overlay image size relative to the input image.
+        export_kitti, export_ros: also write ``calib_velo_to_cam.txt`` /
+            ``static_transform_publisher.txt``.
+        guide_lidar, guide_after, guide_margin_m: once ``guide_after`` captures have
+            features, estimate the extrinsic (again at 2x, 4x ... as many) and look for the
+            board in the next clouds first inside a box of half-size board half-diagonal +
+            ``guide_margin_m`` around where the image puts it (whole sweep as fallback).
+        board_size_tolerance_m: warn when the LiDAR's median board size differs from
+            ``board.yaml`` by more than this (either side).
+        ring_corrections: ``"auto"`` (default), ``"on"`` or ``"off"``: estimate one range
+            correction per LiDAR ring with the extrinsic (:mod:`.ring_corrections`);
+            ``auto``: when the clouds have a ``ring`` field and at least
+            ``ring_min_captures`` captures have features.
+        ring_iterations: estimate / correct / re-detect passes; ring_prior_m: the Gaussian
+            prior (sigma, m) that keeps rings seen by few boards near 0; ring_mean_sigma_m:
+            a prior (sigma, m) on the mean correction (None: the data decide).
+        jobs: worker processes for the image side (0: the CPU count, at most 4).
+    """
+
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    image: object | None = None
+    lidar: object | None = None
+    leave_one_out: bool = True
+    figures: bool = True
+    overlays: bool = True
+    overlay_scale: float = 0.5
+    export_kitti: bool = False
+    export_ros: bool = False
+    board_size_tolerance_m: float = 0.06
+    guide_lidar: bool = True
+    guide_after: int = 4
+    guide_margin_m: float = 0.4
+    ring_corrections: str = "auto"
+    ring_min_captures: int = 10
+    ring_iterations: int = 2
+    ring_prior_m: float = 0.03
+    ring_mean_sigma_m: float | None = None
+    jobs: int = 0
+
+    def __post_init__(self):
+        if self.ring_corrections not in ("auto", "on", "off"):
+            raise ConfigError(
+                f"ring_corrections must be auto, on or off, got {self.ring_corrections!r}"
+            )
+
+    def to_dict(self) -> dict:
+        out = {k: v for k, v in self.__dict__.items() if k not in ("solver", "image", "lidar")}
+        out["solver"] = asdict(self.solver)
+        for k in ("image", "lidar"):
+            v = getattr(self, k)
+            out[k] = asdict(v) if v is not None and hasattr(v, "__dataclass_fields__") else v
+        return out

@@ -1,0 +1,226 @@
+"""Which points of a box's frustum are its object: the cluster that best explains the box.
+
+A box's candidates are the clusters of the points in its enlarged frustum. A cluster is
+scored by how many of its points lie in the box and how few outside it (background
+structures spill out of the box), by how well its depth fits the box's height for the class
+(a log-normal cue), by its footprint (no larger than the class allows; a too large one is
+split along the range) and by how much of the box it fills. Boxes are settled greedily,
+best-explained first, and the points a box takes are no longer available to the others.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lidarcam.fusion.priors import class_prior
+from lidarcam.fusion.settings import FusionSettings
+
+# A selection: (indices into the reference-frame points P, depth-cue weight, score, log of
+# depth / expected depth[, a note shared with the report]).
+Selection = tuple
+Frustum = tuple  # (idx, in_box, pts, ranges, labels, uv): see box_frustum
+
+
+def box_frustum(
+    idx: np.ndarray,
+    box: tuple[float, float, float, float],
+    P: np.ndarray,
+    uv: np.ndarray,
+    labels: np.ndarray,
+    inside,
+    settings: FusionSettings,
+) -> Frustum | None:
+    """The points of one box's enlarged frustum with their cluster labels.
+
+    Args:
+        idx: (K,) int64 indices into P of the points in the enlarged box.
+        box: (x1, y1, x2, y2) pixels.
+        P: (N, 3) float64 non-ground points, reference frame, metres.
+        uv: (N, 2) float64 their pixels.
+        labels: (N,) int64 cluster labels (-1 outside every frustum).
+        inside: ``inside(idx, box, shrink) -> (K,) bool``, the points in the (shrunk) box.
+        settings: for ``shrink``.
+    Returns:
+        ``(idx, in_box, pts, ranges, labels, uv)`` of the K points, or None when none of them
+        lies in the box itself.
+    """
+    in_box = inside(idx, box, settings.shrink)
+    if not in_box.any():
+        return None
+    pts = P[idx]
+    ranges = np.sqrt((pts**2).sum(axis=1))
+    return idx, in_box, pts, ranges, labels[idx], uv[idx]
+
+
+def assign_clusters(
+    frusta: list[Frustum | None],
+    parsed: list[tuple],
+    fy: float,
+    settings: FusionSettings,
+    n_points: int,
+) -> list[Selection]:
+    """Greedy assignment of clusters to boxes, best-explained object first.
+
+    ``frusta`` are the boxes' :func:`box_frustum`, ``parsed`` their ``(box_xyxy, label,
+    score)``, ``fy`` the focal length (pixels) for the depth cue, ``n_points`` the size of P.
+    Returns one selection per box, in order.
+
+    Each round every unsettled box proposes its best cluster among the points still free;
+    the proposal with the highest score is accepted and its points become owned, so a nearer
+    object's points are not available to the box of a farther one behind it (and an occluded
+    box cannot take the points of the object that occludes it).
+    """
+    owned = np.zeros(n_points, dtype=bool)
+    empty = (np.zeros(0, np.int64), 1.0, 0.0, 0.0)
+    proposals = [
+        choose_cluster(fr, b, lab, fy, settings, owned)
+        for fr, (b, lab, _) in zip(frusta, parsed, strict=True)
+    ]
+    result: list = [empty] * len(parsed)
+    open_boxes = set(range(len(parsed)))
+    while open_boxes:
+        k = max(open_boxes, key=lambda j: proposals[j][2])
+        result[k] = proposals[k]
+        open_boxes.discard(k)
+        taken = proposals[k][0]
+        if taken.size == 0:
+            continue
+        owned[taken] = True
+        for j in open_boxes:
+            fr = frusta[j]
+            if fr is not None and owned[proposals[j][0]].any():
+                proposals[j] = choose_cluster(fr, parsed[j][0], parsed[j][1], fy, settings, owned)
+    # Two objects side by side at the same depth (people walking together) can hold one
+    # cluster that the first box took whole: a box left with a depth its size rules out may
+    # share the points of the overlapping box, flagged.
+    for k, (box, label, _) in enumerate(parsed):
+        if frusta[k] is None:
+            continue
+        strict_now = strict_depth_weight(result[k], settings)
+        if strict_now >= 0.8:
+            continue
+        shared = choose_cluster(frusta[k], box, label, fy, settings, np.zeros(n_points, dtype=bool))
+        strict_shared = strict_depth_weight(shared, settings)
+        if strict_shared > 1.3 * strict_now and strict_shared >= 0.5:
+            result[k] = (*shared, "shares points with an overlapping box")
+    return result
+
+
+def strict_depth_weight(selection: Selection, settings: FusionSettings) -> float:
+    """How well a selection's depth fits the box height for the class (both directions)."""
+    if selection[0].size == 0:
+        return 0.0
+    return float(np.exp(-0.5 * (selection[3] / settings.depth_sigma) ** 2))
+
+
+def range_split(ranges: np.ndarray, gap_m: float) -> np.ndarray:
+    """Labels splitting 1-D ranges at gaps larger than ``gap_m`` (or 3 % of the range)."""
+    order = np.argsort(ranges)
+    r = ranges[order]
+    cuts = np.diff(r) > np.maximum(gap_m, 0.03 * r[1:])
+    labels = np.empty(r.size, dtype=np.int64)
+    labels[order] = np.concatenate([[0], np.cumsum(cuts)])
+    return labels
+
+
+def choose_cluster(
+    frustum: Frustum | None,
+    box: tuple[float, float, float, float],
+    label: str,
+    fy: float,
+    settings: FusionSettings,
+    owned: np.ndarray,
+) -> Selection:
+    """The points of the object in one box, among those not ``owned`` ((N,) bool over P).
+
+    Returns:
+        (indices into P, depth-cue weight, score, log of depth / expected depth).
+    """
+    empty = (np.zeros(0, np.int64), 1.0, 0.0, 0.0)
+    if frustum is None:
+        return empty
+    idx, in_box, pts, ranges, labels, uv_box = frustum
+    free = ~owned[idx]
+    inside = np.flatnonzero(in_box & free)  # positions in the frustum
+    if inside.size == 0:
+        return empty
+    n_all = np.bincount(labels[free])
+    # Group the in-box points by cluster: one sort, then per-cluster statistics by reduceat.
+    lab_in = labels[inside]
+    order = np.argsort(lab_in, kind="stable")
+    members_all = inside[order]
+    sorted_lab = lab_in[order]
+    starts = np.concatenate(([0], np.flatnonzero(sorted_lab[1:] != sorted_lab[:-1]) + 1))
+    counts = np.diff(np.append(starts, sorted_lab.size))
+    top = np.argsort(-counts, kind="stable")[:6]
+    g = pts[members_all]
+    guv = uv_box[members_all]
+    stats = np.stack([g[:, 0], g[:, 2], guv[:, 0], guv[:, 1]], axis=1)
+    lo = np.minimum.reduceat(stats, starts, axis=0)[top]
+    hi = np.maximum.reduceat(stats, starts, axis=0)[top]
+    z_mean = (np.add.reduceat(g[:, 2], starts) / counts)[top]
+    extent = (hi[:, 0] - lo[:, 0]) + (hi[:, 1] - lo[:, 1])
+    prior = class_prior(label)
+    box_w, box_h = box[2] - box[0], box[3] - box[1]
+    z_expected = fy * prior.height_m / max(box_h, 1.0)
+    max_extent = 1.5 * float(np.hypot(prior.length_m, prior.width_m)) + 0.5
+    n_c = counts[top].astype(np.float64)
+    total = n_all[sorted_lab[starts[top]]].astype(np.float64)
+    fill = np.clip((hi[:, 2] - lo[:, 2]) / box_w, 0.05, 1.0) * np.clip(
+        (hi[:, 3] - lo[:, 3]) / box_h, 0.05, 1.0
+    )
+    candidates = [
+        (
+            members_all[starts[t] : starts[t] + counts[t]],
+            n_c[i],
+            total[i],
+            z_mean[i],
+            extent[i],
+            fill[i],
+        )
+        for i, t in enumerate(top)
+    ]
+    for i in np.flatnonzero((extent > max_extent) & (n_c > 1)):
+        # Too large for the class: several objects joined; split along the range.
+        members = candidates[i][0]
+        sub = range_split(ranges[members], 0.5)
+        for s_label in range(int(sub.max()) + 1):
+            part = members[sub == s_label]
+            if part.size >= 3:
+                pp, pu = pts[part], uv_box[part]
+                f = min(max(np.ptp(pu[:, 0]) / box_w, 0.05), 1.0) * min(
+                    max(np.ptp(pu[:, 1]) / box_h, 0.05), 1.0
+                )
+                candidates.append(
+                    (
+                        part,
+                        float(part.size),
+                        float(part.size),
+                        float(pp[:, 2].mean()),
+                        ground_extent(pp),
+                        f,
+                    )
+                )
+    best, best_score, best_w, best_log = None, -1.0, 1.0, 0.0
+    for members, n, tot, z_c, ext, f in candidates:
+        # Box height underestimates the object when it is truncated/occluded: only penalise
+        # depths nearer than expected (ratio < 1) and far beyond it, with a soft log-normal.
+        log_ratio = float(np.log(z_c / z_expected))
+        w_depth = float(np.exp(-0.5 * (log_ratio / settings.depth_sigma) ** 2))
+        if log_ratio > 0.0:
+            w_depth = max(w_depth, float(np.exp(-0.5 * log_ratio**2)))
+        w_size = 1.0 if n < 2 or ext <= max_extent else 0.3
+        # The object fills its box; a pole or a sign in front of it does not.
+        score = n * (n / tot) * w_depth * w_size * (f if n > 1 else 0.0025) ** 0.5
+        if score > best_score:
+            best, best_score, best_w, best_log = members, score, w_depth, log_ratio
+    r = ranges[best]
+    k = int(settings.near_quantile * (r.size - 1))
+    gate = float(np.partition(r, k)[k]) + max_extent
+    return idx[best[r <= gate]], best_w, float(best_score), best_log
+
+
+def ground_extent(points: np.ndarray) -> float:
+    """Ground-plane extent proxy of (N, 3) reference-frame points: x span + z span."""
+    x, z = points[:, 0], points[:, 2]
+    return float(x.max() - x.min() + z.max() - z.min())

@@ -1,0 +1,63 @@
+"""The bench commands: ``lidarcam bench cones`` and ``lidarcam bench kitti``."""
+
+from __future__ import annotations
+
+import json
+
+from conftest import SAMPLES
+
+from lidarcam.cli import main
+from lidarcam.datasets.cones import read_cone_table
+
+
+def test_cones_command_writes_outputs_and_prints_table(cones, tmp_path, rng, capsys):
+    path = tmp_path / "t.csv"
+    path.write_text("\n".join([cones.HEADER, *cones.clean_rows(rng)]) + "\n")
+    out = tmp_path / "out"
+    assert main(["bench", "cones", str(path), "--out", str(out), "--bins", "0,8"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.splitlines()[0].split()[:3] == ["sensor", "n", "mean|e|"]
+    assert "findings: 0" in printed
+    assert "0-8 m: Cam" in printed and ">= 8 m: Cam" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert [b["min_m"] for b in summary["sensors"]["Cam"]["by_distance"]] == [0, 8]
+    assert json.loads((out / "settings.json").read_text())["bins_m"] == [0, 8]
+    assert {p.name for p in out.iterdir()} >= {
+        "summary.json", "settings.json", "cones_long.csv", "errors_by_distance.png",
+        "top_view.png",
+    }  # fmt: skip
+    long = read_cone_table(out / "cones_long.csv")
+    assert long.layout == "long" and len(long.records) == 8
+
+
+def test_cones_command_bad_table_is_a_one_line_error(tmp_path, capsys):
+    path = tmp_path / "bad.tsv"
+    path.write_text("Cones\tTrue Distance\tZed Distance\nA\t2\tabc\n")
+    assert main(["bench", "cones", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.tsv: line 2, column 3 ('Zed Distance'): 'abc' is not a number" in err
+    assert not (tmp_path / "o").exists()  # nothing half-written
+
+
+def test_cones_command_bad_settings(cones, tmp_path, rng, capsys):
+    path = tmp_path / "t.csv"
+    path.write_text("\n".join([cones.HEADER, *cones.clean_rows(rng)]) + "\n")
+    assert main(["bench", "cones", str(path), "--out", str(tmp_path / "o"), "--bins", "5,1"]) == 2
+    assert "bins_m must be strictly increasing" in capsys.readouterr().err
+
+
+def test_kitti_command_writes_summary_csv_and_figure(tmp_path, capsys):
+    assert main(["bench", "kitti", "--kitti", str(SAMPLES / "kitti"), "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["lidar"]["by_distance"]) == {"0-10", "10-20", "20-40", "40+"}
+    assert (tmp_path / "objects.csv").read_text().startswith("frame,class,")
+    assert (tmp_path / "distance_error.png").exists()
+    printed = capsys.readouterr().out
+    assert printed.startswith(f"{summary['n_evaluated']} scored objects of")
+    assert "LiDAR:" in printed and "40+ m" in printed
+
+
+def test_kitti_command_rejects_a_box_file(tmp_path, capsys):
+    args = ["bench", "kitti", "--kitti", str(SAMPLES / "kitti"), "--boxes", "b.txt"]
+    assert main([*args, "--out", str(tmp_path)]) == 2
+    assert "--boxes must be 'labels'" in capsys.readouterr().err

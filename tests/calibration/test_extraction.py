@@ -1,0 +1,126 @@
+"""Per-capture feature extraction: image sides in worker processes, the guided LiDAR
+search, the reasons a capture fails, the summaries of the failures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lidarcam.board import Board
+from lidarcam.calibration.extraction import (
+    CaptureOutcome,
+    board_size_warning,
+    detect_lidar_side,
+    failure_summary,
+    image_side,
+    lidar_side,
+    process_capture,
+)
+from lidarcam.calibration.features import CaptureRejected
+from lidarcam.calibration.settings import CalibrationSettings
+from lidarcam.camera import CameraModel
+from lidarcam.clouds import PointCloud
+from lidarcam.datasets.captures import pair_captures
+from lidarcam.geometry import invert_transform
+
+
+def test_image_side_in_worker_processes_same_as_in_one(sim_folder, monkeypatch):
+    import concurrent.futures
+
+    from lidarcam.board import Board
+    from lidarcam.calibration.extraction import image_sides
+    from lidarcam.camera import CameraModel
+
+    pairs = pair_captures(sim_folder / "images", sim_folder / "clouds")[:3]
+    camera = CameraModel.from_file(sim_folder / "camera.yaml")
+    board = Board.from_file(sim_folder / "board.yaml")
+    one = image_sides(pairs, camera, board, CalibrationSettings(jobs=1))
+    two = image_sides(pairs, camera, board, CalibrationSettings(jobs=2))
+    assert sorted(one) == sorted(two) == [p.id for p in pairs]
+    for k in one:
+        assert one[k][1] is None and np.allclose(one[k][0].corners_px, two[k][0].corners_px)
+
+    def no_pool(*args, **kwargs):
+        raise OSError("no semaphores here")
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", no_pool)
+    fallback = image_sides(pairs, camera, board, CalibrationSettings(jobs=2))
+    assert all(fallback[k][1] is None for k in one)
+
+
+@pytest.fixture(scope="module")
+def first_capture(sim_folder):
+    from lidarcam.datasets.sim.simulator import read_ground_truth
+
+    pair = pair_captures(sim_folder / "images", sim_folder / "clouds")[0]
+    camera = CameraModel.from_file(sim_folder / "camera.yaml")
+    board = Board.from_file(sim_folder / "board.yaml")
+    T_cam_lidar = read_ground_truth(sim_folder)["T_cam_lidar"]
+    free = process_capture(pair, camera, board, CalibrationSettings())  # no guess
+    return pair, camera, board, T_cam_lidar, free
+
+
+def test_process_capture_and_the_guided_search(first_capture):
+    pair, camera, board, T_cam_lidar, free = first_capture
+    settings = CalibrationSettings()
+    assert free.reason is None and free.features is not None
+    guided = process_capture(pair, camera, board, settings, invert_transform(T_cam_lidar))
+    assert guided.reason is None
+    assert np.allclose(
+        guided.features.lidar.center_lidar, free.features.lidar.center_lidar, atol=0.02
+    )
+    # a wrong guess: the guided search fails, the whole sweep finds the board again
+    wrong = invert_transform(T_cam_lidar).copy()
+    wrong[:3, 3] += [0.0, 5.0, 0.0]
+    li = detect_lidar_side(free.cloud, board, free.image_board, settings, pair.id, wrong)
+    assert np.allclose(li.center_lidar, free.features.lidar.center_lidar, atol=0.02)
+    with pytest.raises(CaptureRejected, match="no board where the image and the extrinsic put"):
+        detect_lidar_side(free.cloud, board, free.image_board, settings, pair.id, wrong, False)
+
+
+def test_rejections_are_reasons_not_errors(first_capture):
+    pair, camera, board, _, ok = first_capture
+    settings = CalibrationSettings()
+    blank = np.zeros((camera.height, camera.width, 3), np.uint8)
+    found, reason = image_side(blank, camera, board, settings, "blank.png")
+    assert found is None and reason.startswith("image: ") and "blank.png" not in reason[:7]
+    small = np.zeros((10, 10, 3), np.uint8)  # a DataError of the image check
+    found, reason = image_side(small, camera, board, settings, "small.png")
+    assert found is None and reason.startswith("image: ") and "small.png" in reason
+    empty = CaptureOutcome("c", None, None, cloud=PointCloud(np.zeros((0, 3))))
+    empty.image_board = ok.image_board
+    lidar_side(empty, board, settings)
+    # CaptureRejected is a DataError: it must still read "LiDAR: <reason>", not "cloud: ..."
+    assert empty.features is None and empty.reason.startswith("LiDAR: ")
+
+
+def test_failure_summary_groups_reasons():
+    outs = [
+        CaptureOutcome(f"pose{i}", None, None, reason="LiDAR: no plane") for i in range(1, 9)
+    ] + [
+        CaptureOutcome("pose9", None, None, reason="image: blurry"),
+        CaptureOutcome("x", None, None),
+    ]
+    assert failure_summary(outs) == (
+        "pose1, pose2, pose3, pose4, pose5, pose6 and 2 more: LiDAR: no plane; pose9: image: blurry"
+    )
+
+
+def test_board_size_warning_needs_three_boards_beyond_tolerance():
+    board = Board((5, 7), 0.095, (0.61, 0.85), (0.0, 0.0))
+
+    class Lidar:
+        def __init__(self, size):
+            self.size_m = size
+
+    class Features:
+        def __init__(self, size):
+            self.lidar = Lidar(size)
+
+    def outs(size, n):
+        return [CaptureOutcome("c", None, None, features=Features(size)) for _ in range(n)]
+
+    assert board_size_warning(outs((0.70, 0.95), 2), board, 0.06) is None
+    assert board_size_warning(outs((0.63, 0.87), 5), board, 0.06) is None
+    text = board_size_warning(outs((0.70, 0.95), 3), board, 0.06)
+    assert "board.yaml says 0.610 x 0.850 m but the LiDAR measures 0.700 x 0.950 m" in text

@@ -1,0 +1,74 @@
+"""From an object's visible points to its range and centre: the nearest-surface range, the
+ground basis, the L-shape completion by the class's size."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lidarcam.fusion.priors import class_prior
+from lidarcam.fusion.shape import ground_basis, nearest_range_m, object_box
+
+UP = np.array([0.0, 0.0, 1.0])  # a LiDAR-like reference frame: x forward, y left, z up
+GROUND_Z = -1.7
+
+
+def car_surface(rng, lo, hi, n=600):
+    """Points on the faces of an axis-aligned box (lo, hi) that a sensor at the origin sees
+    (the rear face x = lo[0] and the side facing y = 0), with 1 cm noise."""
+    rear = np.column_stack(
+        [np.full(n, lo[0]), rng.uniform(lo[1], hi[1], n), rng.uniform(lo[2], hi[2], n)]
+    )
+    side_y = lo[1] if lo[1] > 0 else hi[1]
+    side = np.column_stack(
+        [rng.uniform(lo[0], hi[0], n), np.full(n, side_y), rng.uniform(lo[2], hi[2], n)]
+    )
+    return np.vstack([rear, side]) + rng.normal(0, 0.01, (2 * n, 3))
+
+
+@pytest.mark.parametrize("up", [UP, np.array([0.0, -1.0, 0.0]), np.array([0.3, 0.1, 0.9])])
+def test_ground_basis_is_orthonormal_with_up_last(up):
+    basis = ground_basis(up)
+    np.testing.assert_allclose(basis @ basis.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(basis[2], up / np.linalg.norm(up))
+    assert np.linalg.det(basis) == pytest.approx(1.0)
+
+
+def test_nearest_range_ignores_a_stray_return(rng):
+    points = np.column_stack([rng.uniform(10, 12, 500), np.zeros(500), np.zeros(500)])
+    points[0] = (2.0, 0.0, 0.0)  # one stray return close to the sensor
+    assert 10.0 <= nearest_range_m(points, 0.02) < 10.2
+    assert nearest_range_m(points[:2]) == pytest.approx(2.0)  # too few to drop any
+
+
+def test_car_seen_from_behind_and_aside_is_completed_to_its_size(rng):
+    prior = class_prior("Car")  # 1.53 high, 1.63 wide, 3.88 long
+    lo = np.array([15.0, 2.0, GROUND_Z])
+    hi = lo + [prior.length_m, prior.width_m, prior.height_m]
+    points = car_surface(rng, lo, hi)
+    # Only the near 1.5 m of the side is visible (the rest is occluded).
+    points = points[points[:, 0] < lo[0] + 1.5]
+    centre, distance = object_box(points, prior, ground_basis(UP), GROUND_Z)
+    np.testing.assert_allclose(centre, (lo + hi) / 2, atol=0.1)
+    assert distance == pytest.approx(np.linalg.norm([lo[0], lo[1], 0.0]), abs=0.05)
+
+
+def test_small_object_faces_the_sensor(rng):
+    prior = class_prior("Pedestrian")
+    points = np.column_stack(
+        [np.full(80, 8.0), rng.uniform(-0.3, 0.3, 80), rng.uniform(GROUND_Z, 0.0, 80)]
+    )
+    centre, distance = object_box(points, prior, ground_basis(UP), GROUND_Z)
+    assert centre[0] == pytest.approx(8.0 + prior.length_m / 2, abs=0.05)  # extended away
+    assert centre[2] == pytest.approx((GROUND_Z + 0.0) / 2, abs=0.05)
+    assert distance == pytest.approx(8.0, abs=0.05)
+
+
+def test_unknown_ground_uses_the_class_height(rng):
+    prior = class_prior("Car")
+    top = GROUND_Z + prior.height_m
+    points = np.column_stack(
+        [np.full(100, 10.0), rng.uniform(-0.8, 0.8, 100), rng.uniform(top - 0.3, top, 100)]
+    )
+    centre, _ = object_box(points, prior, ground_basis(UP), None)
+    assert centre[2] == pytest.approx(top - prior.height_m / 2, abs=0.05)

@@ -225,10 +225,6 @@ class CalibrationReport:
         """How many captures are not used, per kind of reason (the text before ':')."""
         return dict(Counter(r.reason.split(":")[0] for r in self.captures if r.reason))
 
-    def __getitem__(self, key: str):
-        """``report["mean"]``: a key of the ``report.json`` mapping (:meth:`to_dict`)."""
-        return self.to_dict()[key]
-
     def with_timing(self, timing_s: dict) -> CalibrationReport:
         return replace(self, timing_s=dict(timing_s))
 

@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
-# Set up lidarcam on a fresh Debian machine with Python 3.11: the system library open3d
-# needs (libusb-1.0-0), a virtual environment in .venv, and the package (editable) with its
-# development tools. Safe to run again: it only does what is missing.
+# Set up lidarcam on a fresh Debian machine with Python 3.11: the system library libusb-1.0-0
+# (open3d needs it; open3d itself is installed only once code imports it: the LiDAR
+# odometry of recordings), a virtual environment in .venv, and the package (editable) with
+# its development tools. Safe to run again: it only does what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 VENV=${VENV:-.venv}
 
 if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
-    echo "setup: installing libusb-1.0-0 (needed by open3d)"
+    echo "setup: installing libusb-1.0-0 (the system library open3d needs)"
     SUDO=""
     [ "$(id -u)" -eq 0 ] || SUDO="sudo"
     $SUDO apt-get update -qq

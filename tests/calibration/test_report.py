@@ -100,7 +100,7 @@ def test_report_mapping_of_a_solved_and_of_a_failed_run(tmp_path):
         "reduced_chi2", "reasons", "warnings", "lidar_ring_corrections", "timing_s",
     ]  # fmt: skip
     assert d["tool"].startswith("lidarcam ") and d["warnings"] == ["w"]
-    assert rep["warnings"] == ["w"] and rep["mean"] == rep.mean  # as the mapping reads
+    assert rep.warnings == ("w",) and rep.to_dict()["mean"] == rep.mean
     assert np.allclose(d["std"]["translation_m"], [0.01, 0.02, 0.03])
     assert np.allclose(d["std"]["rotation_deg"], np.degrees([0.001, 0.002, 0.003]))
     assert d["reasons"] == {"inconsistent": 1, "image": 1}

@@ -1,11 +1,15 @@
 """Image pre-processing for detector inputs and the exact map back to image pixels.
 
-Two families:
+Two resize modes, each family's channel order, normalisation and interpolation as its
+upstream demo does it:
 
-- ``letterbox`` (ultralytics YOLO): keep the aspect ratio, resize so the image fits the
-  input, pad the rest with gray 114, RGB channel order, pixel values / 255.
-- ``stretch`` (NanoDet, YOLO-FastestV2): plain resize to the input size (aspect ratio not
-  kept), BGR channel order, per-channel mean/std normalisation.
+- ``letterbox``: keep the aspect ratio, resize so the image fits the input, pad the rest
+  with gray 114. Ultralytics YOLO centres the image (RGB, / 255); YOLOX pastes it at the
+  TOP-LEFT of the canvas (``anchor="top-left"``: no padding on the left/top; BGR, raw 0-255,
+  new size ``int(w * r)`` as its ``preproc``).
+- ``stretch`` (NanoDet, YOLO-FastestV2, FastestDet, PP-PicoDet): plain resize to the input
+  size (aspect ratio not kept); NanoDet/FastestDet BGR, PicoDet RGB with ImageNet mean/std
+  after / 255 and bicubic interpolation (PaddleDetection's ``Resize: interp: 2``).
 
 Box coordinates are edge coordinates (pixel ``i`` spans ``[i, i+1)``); a resize by factor
 ``s`` maps edge coordinate ``x`` to ``x * s`` exactly, which is what OpenCV's resize does to
@@ -23,6 +27,8 @@ from lidarcam.errors import ConfigError, DataError
 
 RESIZE_MODES = ("letterbox", "stretch")
 CHANNEL_ORDERS = ("rgb", "bgr")
+ANCHORS = ("centre", "top-left")
+INTERPOLATIONS = {"linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC, "area": cv2.INTER_AREA}
 
 
 @dataclass(frozen=True)
@@ -35,6 +41,9 @@ class PreprocessSpec:
         mean: per-channel value subtracted, in tensor channel order, 0..255 units.
         std: per-channel divisor, in tensor channel order, 0..255 units (255 = "/255").
         pad_value: gray level of letterbox padding (0..255).
+        anchor: where the letterbox puts the resized image: ``"centre"`` (ultralytics,
+            rounded sizes) or ``"top-left"`` (YOLOX, truncated sizes).
+        interpolation: resize filter, a key of :data:`INTERPOLATIONS`.
     """
 
     resize: str = "letterbox"
@@ -42,6 +51,8 @@ class PreprocessSpec:
     mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
     std: tuple[float, float, float] = (255.0, 255.0, 255.0)
     pad_value: int = 114
+    anchor: str = "centre"
+    interpolation: str = "linear"
 
     def __post_init__(self):
         if self.resize not in RESIZE_MODES:
@@ -49,6 +60,11 @@ class PreprocessSpec:
         if self.channels not in CHANNEL_ORDERS:
             raise ConfigError(
                 f"preprocess channels {self.channels!r}: expected one of {CHANNEL_ORDERS}"
+            )
+        if self.anchor not in ANCHORS or self.interpolation not in INTERPOLATIONS:
+            raise ConfigError(
+                f"preprocess anchor {self.anchor!r} / interpolation {self.interpolation!r}: "
+                f"expected one of {ANCHORS} / {tuple(INTERPOLATIONS)}"
             )
         if len(self.mean) != 3 or len(self.std) != 3 or min(self.std) <= 0:
             raise ConfigError(
@@ -59,6 +75,12 @@ class PreprocessSpec:
 ULTRALYTICS = PreprocessSpec("letterbox", "rgb", (0.0, 0.0, 0.0), (255.0, 255.0, 255.0), 114)
 YOLO_FASTEST = PreprocessSpec("stretch", "bgr", (0.0, 0.0, 0.0), (255.0, 255.0, 255.0), 0)
 NANODET = PreprocessSpec("stretch", "bgr", (103.53, 116.28, 123.675), (57.375, 57.12, 58.395), 0)
+YOLOX = PreprocessSpec("letterbox", "bgr", (0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 114, "top-left")
+FASTESTDET = YOLO_FASTEST
+# ImageNet mean/std (RGB, 0..1 units) x 255
+PICODET = PreprocessSpec(
+    "stretch", "rgb", (123.675, 116.28, 103.53), (58.395, 57.12, 57.375), 0, interpolation="cubic"
+)
 
 
 @dataclass(frozen=True)
@@ -105,11 +127,16 @@ def check_image(image_bgr, source: str = "image") -> np.ndarray:
     return image_bgr
 
 
-def letterbox_geometry(image_hw: tuple[int, int], input_hw: tuple[int, int]):
-    """(new_h, new_w, top, left) of ultralytics' letterbox (centred, ``auto=False``)."""
+def letterbox_geometry(
+    image_hw: tuple[int, int], input_hw: tuple[int, int], anchor: str = "centre"
+):
+    """(new_h, new_w, top, left) of ultralytics' letterbox (centred, ``auto=False``) or of
+    YOLOX's ``preproc`` (``anchor="top-left"``: ``int(w * r)``, pasted at (0, 0))."""
     h, w = image_hw
     H, W = input_hw
     r = min(H / h, W / w)
+    if anchor == "top-left":
+        return min(H, int(h * r)), min(W, int(w * r)), 0, 0
     new_w, new_h = int(round(w * r)), int(round(h * r))
     left = int(round((W - new_w) / 2 - 0.1))
     top = int(round((H - new_h) / 2 - 0.1))
@@ -132,18 +159,19 @@ def preprocess(
     """
     h, w = image_bgr.shape[:2]
     H, W = input_hw
+    interpolation = INTERPOLATIONS[spec.interpolation]
     if spec.resize == "letterbox":
-        new_h, new_w, top, left = letterbox_geometry((h, w), (H, W))
+        new_h, new_w, top, left = letterbox_geometry((h, w), (H, W), spec.anchor)
         resized = image_bgr
         if (new_h, new_w) != (h, w):
-            resized = cv2.resize(image_bgr, (new_w, new_h), interpolation=cv2.INTER_LINEAR)
+            resized = cv2.resize(image_bgr, (new_w, new_h), interpolation=interpolation)
         canvas = np.full((H, W, 3), spec.pad_value, dtype=np.uint8)
         canvas[top : top + new_h, left : left + new_w] = resized
         image_map = ImageMap(new_w / w, new_h / h, left, top, *origin_xy)
     else:
         canvas = image_bgr
         if (h, w) != (H, W):
-            canvas = cv2.resize(image_bgr, (W, H), interpolation=cv2.INTER_LINEAR)
+            canvas = cv2.resize(image_bgr, (W, H), interpolation=interpolation)
         image_map = ImageMap(W / w, H / h, 0.0, 0.0, *origin_xy)
     lut = _normalisation_lut(spec)  # (3, 256): exact per-channel (v - mean) / std, fast
     order = (2, 1, 0) if spec.channels == "rgb" else (0, 1, 2)  # source BGR channel per plane

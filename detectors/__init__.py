@@ -12,9 +12,13 @@ Public API::
     from lidarcam.detectors.evaluate import match_to_labels, summarise, KITTI_TO_COCO
 
 Layouts (recognised from output shapes): ultralytics YOLOv5, YOLOv8/YOLO11, end-to-end
-YOLOv10/YOLO26, YOLO-FastestV2, NanoDet, NanoDet-Plus. Wide images are tiled.
+YOLOv10/YOLO26, YOLOX, YOLO-FastestV2, FastestDet, NanoDet, NanoDet-Plus, PP-PicoDet. Wide
+images are tiled; the tiles of one image run as one batch (fixed batch-1 models are
+rewritten to take one when their graph allows). ``merge_cyclists`` joins a person riding a
+bicycle into one ``cyclist`` detection.
 """
 
+from lidarcam.detectors.cyclists import ROAD_CLASSES, merge_cyclists, road_class_names
 from lidarcam.detectors.detection import Detection, detections_from_arrays, detections_to_arrays
 from lidarcam.detectors.evaluate import KITTI_TO_COCO, MatchResult, match_to_labels, summarise
 from lidarcam.detectors.labels import coco_names, label_detections, read_names_file
@@ -39,6 +43,7 @@ __all__ = [
     "Layout",
     "MatchResult",
     "PreprocessSpec",
+    "ROAD_CLASSES",
     "TileSettings",
     "coco_names",
     "detections_from_arrays",
@@ -47,8 +52,10 @@ __all__ = [
     "label_detections",
     "load_detector",
     "match_to_labels",
+    "merge_cyclists",
     "plan_tiles",
     "read_names_file",
     "resolve_model_path",
+    "road_class_names",
     "summarise",
 ]

@@ -1,13 +1,15 @@
 """Detection recall/precision at IoU 0.5 against KITTI 2-D labels.
 
 Class mapping (:data:`KITTI_TO_COCO`): Car/Van/Truck <-> car/truck/bus, Pedestrian <-> person,
-Cyclist <-> person/bicycle (Person_sitting <-> person, but not evaluated). A detection may
-also carry a KITTI type as its label (the label-file detector).
+Cyclist <-> person/bicycle/cyclist (a person over a bicycle merged by
+:func:`lidarcam.detectors.cyclists.merge_cyclists`), Person_sitting <-> person (not
+evaluated). A detection may also carry a KITTI type as its label (the label-file detector).
 
 Protocol (after the KITTI devkit's 2-D evaluation):
 
-- Evaluated labels: Car, Van, Truck, Pedestrian, Cyclist with box height >= ``min_height_px``
-  and occlusion level <= ``max_occlusion``. Other labels of a mapped type (small, occluded,
+- Evaluated labels: Car, Van, Truck, Pedestrian, Cyclist with box height >= ``min_height_px``,
+  occlusion level <= ``max_occlusion`` and truncation <= ``max_truncation`` (KITTI's "hard"
+  limit). Other labels of a mapped type (small, occluded,
   Person_sitting) are *ignored*: not misses, and a detection matching one is not a false
   positive. Tram/Misc are not mapped (a car detection on one is a false positive).
 - Detections of classes outside the mapping (traffic light, ...) are not evaluated.
@@ -40,13 +42,13 @@ KITTI_TO_COCO: dict[str, tuple[str, ...]] = {
     "Truck": VEHICLE_COCO,
     "Pedestrian": ("person",),
     "Person_sitting": ("person",),
-    "Cyclist": ("person", "bicycle"),
+    "Cyclist": ("person", "bicycle", "cyclist"),
 }
 EVAL_TYPES = ("Car", "Van", "Truck", "Pedestrian", "Cyclist")
 # Labelled objects outside the evaluated types that a detection may sit on without being a
 # false alarm (KITTI "Misc" is trailers, carts, ...; "Tram" looks like a bus to COCO).
 UNEVALUATED_MATCHES: dict[str, tuple[str, ...]] = {
-    "Misc": VEHICLE_COCO + ("person", "bicycle"),
+    "Misc": VEHICLE_COCO + ("person", "bicycle", "cyclist"),
     "Tram": VEHICLE_COCO,
 }
 CYCLIST_PART_FRACTION = 0.7
@@ -121,10 +123,13 @@ class MatchResult:
         return self.counts["all"]["fn"]
 
 
-def _is_evaluated(label, min_height_px: float, max_occlusion: int) -> bool:
+def _is_evaluated(label, min_height_px: float, max_occlusion: int, max_truncation: float) -> bool:
     x1, y1, x2, y2 = label.box_xyxy
     return (
-        label.type in EVAL_TYPES and (y2 - y1) >= min_height_px and label.occluded <= max_occlusion
+        label.type in EVAL_TYPES
+        and (y2 - y1) >= min_height_px
+        and label.occluded <= max_occlusion
+        and label.truncated <= max_truncation
     )
 
 
@@ -134,6 +139,7 @@ def match_to_labels(
     iou: float = 0.5,
     min_height_px: float = 25.0,
     max_occlusion: int = 1,
+    max_truncation: float = 0.5,
 ) -> MatchResult:
     """Match one frame's detections to its KITTI labels (see the module docstring).
 
@@ -143,6 +149,7 @@ def match_to_labels(
         iou: IoU needed for a match.
         min_height_px: labels lower than this (pixels) are not evaluated.
         max_occlusion: labels with a higher KITTI occlusion level (0..3) are not evaluated.
+        max_truncation: labels truncated by more than this fraction (0..1) are not evaluated.
     """
     if not 0.0 < iou <= 1.0:
         raise ConfigError(f"iou {iou}: expected a threshold in (0, 1]")
@@ -150,7 +157,9 @@ def match_to_labels(
     lab_boxes = np.array([lab.box_xyxy for lab in labels], dtype=np.float64).reshape(-1, 4)
     ious = box_iou(det_boxes, lab_boxes)
     dontcare = np.array([lab.type == "DontCare" for lab in labels], dtype=bool)
-    evaluated = np.array([_is_evaluated(lab, min_height_px, max_occlusion) for lab in labels])
+    evaluated = np.array(
+        [_is_evaluated(lab, min_height_px, max_occlusion, max_truncation) for lab in labels]
+    )
     evaluated = evaluated.astype(bool).reshape(-1)
     label_status = []
     for lab, ev, dc in zip(labels, evaluated, dontcare):

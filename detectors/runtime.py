@@ -6,11 +6,13 @@ import ast
 import logging
 import os
 from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from lidarcam.detectors.cyclists import merge_cyclists
 from lidarcam.detectors.detection import Detection, detections_from_arrays
 from lidarcam.detectors.labels import MODELS_DIR, class_ids_for, resolve_names
 from lidarcam.detectors.layouts import Layout, identify_layout
@@ -45,6 +47,7 @@ class DetectorSettings:
         max_detections: detections kept per image, best first.
         max_candidates: candidates per crop entering NMS, best first.
         threads: onnxruntime intra-op threads (0 = all cores of this machine).
+        cyclists: merge a person riding a bicycle into one ``cyclist`` detection.
     """
 
     conf: float = 0.3
@@ -55,6 +58,7 @@ class DetectorSettings:
     max_detections: int = 300
     max_candidates: int = 3000
     threads: int = 0
+    cyclists: bool = False
 
     def __post_init__(self):
         if not 0.0 <= self.conf <= 1.0:
@@ -70,7 +74,7 @@ class DetectorSettings:
             )
 
 
-def _session(path: Path, threads: int):
+def _session(path: Path, threads: int, source: str | bytes | None = None, quiet: bool = False):
     import onnxruntime as ort
 
     options = ort.SessionOptions()
@@ -78,13 +82,13 @@ def _session(path: Path, threads: int):
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     options.intra_op_num_threads = threads or os.cpu_count() or 1
     options.inter_op_num_threads = 1
-    options.log_severity_level = 3  # errors only: no initializer/shape warnings of the file
+    options.log_severity_level = 4 if quiet else 3  # no initializer/shape warnings of the file
     # No busy-waiting between operators: on a shared 2-core machine spinning threads fight
     # the other processes (measured: 2 threads with spinning 830 ms/frame under load, 265 ms
     # without; the same CPU time when idle).
     options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     try:
-        source = _without_initializer_inputs(path) or str(path)
+        source = source or _without_initializer_inputs(path) or str(path)
         return ort.InferenceSession(source, options, providers=["CPUExecutionProvider"])
     except Exception as exc:  # onnxruntime raises its own pybind exception types
         first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
@@ -115,6 +119,36 @@ def _without_initializer_inputs(path: Path) -> bytes | None:
     del model.graph.input[:]
     model.graph.input.extend(inputs)
     return model.SerializeToString()
+
+
+BATCH_MODES = ("batch", "concurrent", "sequential")
+
+
+def _batchable_session(session, path: Path, spec, input_hw, threads: int):
+    """A session of the model rewritten to take a batch (see
+    :mod:`lidarcam.detectors.batching`) when its input has a fixed batch of 1 and the
+    rewritten graph gives the same outputs as one-by-one runs; else None."""
+    if _dim(spec.shape[0]) != 1:
+        return None
+    from lidarcam.detectors.batching import batch_matches_single, batch_rewrite
+
+    try:
+        source = _without_initializer_inputs(path) or path.read_bytes()
+        rewritten = batch_rewrite(source)
+    except Exception as exc:  # a graph the onnx package cannot parse: keep the original
+        log.debug("%s: no batch rewrite (%s)", path, exc)
+        return None
+    if rewritten is None:
+        return None
+    try:
+        batched = _session(path, threads, rewritten, quiet=True)  # a failed probe: no log
+    except DataError:
+        return None
+    probe = np.random.default_rng(0).uniform(-2.0, 2.0, (2, 3, *input_hw))
+    if not batch_matches_single(batched, session, spec.name, probe.astype(_DTYPES[spec.type])):
+        log.info("%s: the batch-rewritten graph differs from one-by-one runs: not used", path)
+        return None
+    return batched
 
 
 def _dim(value) -> int | None:
@@ -174,7 +208,9 @@ class Detector:
         settings: the :class:`DetectorSettings` in use.
     """
 
-    def __init__(self, session, path: Path, layout: Layout, names, input_spec, input_hw, settings):
+    def __init__(
+        self, session, path: Path, layout: Layout, names, input_spec, input_hw, settings, mode=None
+    ):
         self.session = session
         self.path = path
         self.layout = layout
@@ -184,6 +220,9 @@ class Detector:
         self._input_name = input_spec.name
         self._dtype = _DTYPES[input_spec.type]
         self._batch = _dim(input_spec.shape[0])  # None = dynamic batch
+        # how the crops of one image run: one batch, batch-1 runs on threads, one by one
+        self.batch_mode = mode or ("batch" if self._batch is None else "sequential")
+        self._pool = None
 
     def __repr__(self) -> str:
         return (
@@ -200,10 +239,12 @@ class Detector:
             "input_hw": list(self.input_hw),
             "input_dtype": np.dtype(self._dtype).name,
             "batch": self._batch or "dynamic",
+            "batch_mode": self.batch_mode,
             "num_classes": len(self.names),
             "conf": s.conf,
             "iou": s.iou,
             "agnostic_iou": s.agnostic_iou,
+            "cyclists": s.cyclists,
             "classes": None if s.classes is None else sorted(self.names[c] for c in s.classes),
             "tile": {
                 "mode": s.tile.mode,
@@ -222,23 +263,38 @@ class Detector:
         return []
 
     def run_tensors(self, batch_nchw: np.ndarray) -> list[list[np.ndarray]]:
-        """Run pre-processed (B, 3, H, W) inputs; per image, the outputs without batch dim."""
+        """Run pre-processed (B, 3, H, W) inputs; per image, the outputs without batch dim.
+
+        ``batch_mode`` ``batch``: one run (a static batch > 1 in chunks, zero-padded);
+        ``concurrent``: batch-1 runs on a thread pool (onnxruntime releases the GIL);
+        ``sequential``: one run per image.
+        """
+        batch_nchw = batch_nchw.astype(self._dtype, copy=False)
+        if self.batch_mode == "concurrent" and len(batch_nchw) > 1:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=os.cpu_count() or 1)
+            feeds = [{self._input_name: batch_nchw[b : b + 1]} for b in range(len(batch_nchw))]
+            runs = self._pool.map(lambda feed: self.session.run(None, feed), feeds)
+            return [[o[0] if o.ndim >= 3 else o for o in outputs] for outputs in runs]
         per_image = []
-        step = len(batch_nchw) if self._batch is None else self._batch
+        if self.batch_mode == "sequential":
+            step = 1 if self._batch is None else self._batch
+        else:
+            step = len(batch_nchw) if self._batch is None else self._batch
         for start in range(0, len(batch_nchw), step):
             chunk = batch_nchw[start : start + step]
             n = len(chunk)
             if n < step:  # a static batch larger than what is left: pad with zeros
                 pad = np.zeros((step - n, *chunk.shape[1:]), dtype=chunk.dtype)
                 chunk = np.concatenate([chunk, pad])
-            outputs = self.session.run(None, {self._input_name: chunk.astype(self._dtype)})
-            if step > 1 and any(o.ndim != 3 for o in outputs):
+            outputs = self.session.run(None, {self._input_name: chunk})
+            if step > 1 and any(o.ndim < 3 or o.shape[0] != step for o in outputs):
                 raise DataError(
                     f"{self.path}: batch of {step} inputs but outputs "
                     f"{[list(o.shape) for o in outputs]} have no batch dimension"
                 )
             for b in range(n):
-                per_image.append([o[b] if o.ndim == 3 else o for o in outputs])
+                per_image.append([o[b] if o.ndim >= 3 else o for o in outputs])
         return per_image
 
     def detect_arrays(self, image_bgr: np.ndarray, source: str = "image"):
@@ -290,7 +346,8 @@ class Detector:
 
     def __call__(self, image_bgr: np.ndarray, source: str = "image") -> list[Detection]:
         """Detections in ``image_bgr`` ((H, W, 3) uint8 BGR), best first, boxes in its pixels."""
-        return detections_from_arrays(*self.detect_arrays(image_bgr, source), self.names)
+        detections = detections_from_arrays(*self.detect_arrays(image_bgr, source), self.names)
+        return merge_cyclists(detections) if self.settings.cyclists else detections
 
 
 def resolve_model_path(model: str | os.PathLike) -> Path:
@@ -326,6 +383,8 @@ def load_detector(
     input_size: int | tuple[int, int] | None = None,
     threads: int = 0,
     agnostic_iou: float | None = 0.7,
+    batch_mode: str = "auto",
+    cyclists: bool = False,
 ) -> Detector:
     """Load an ONNX detector for CPU inference.
 
@@ -347,18 +406,27 @@ def load_detector(
         threads: onnxruntime intra-op threads (0 = all cores).
         agnostic_iou: drop a box overlapping a better box of another class above this IoU
             (None = keep).
+        batch_mode: how the tiles of one image run: ``"auto"`` (one batch when the model
+            has a batch axis or can be given one, checked against one-by-one runs; else
+            batch-1 runs on a thread pool), or force ``"batch"`` (where possible),
+            ``"concurrent"`` or ``"sequential"`` (one by one).
+        cyclists: merge a person box over a bicycle box into one ``cyclist`` detection
+            (:func:`lidarcam.detectors.cyclists.merge_cyclists`).
 
     Raises:
         DataError: the file is missing, not ONNX, has no image input or unknown outputs.
         ConfigError: a bad setting (threshold range, unknown layout/class, names count).
     """
     path = resolve_model_path(model)
+    if batch_mode not in ("auto", *BATCH_MODES):
+        raise ConfigError(f"batch_mode {batch_mode!r}: expected 'auto' or one of {BATCH_MODES}")
     settings = DetectorSettings(
         conf=FALLBACK_CONF if conf is None else conf,
         iou=iou,
         agnostic_iou=agnostic_iou,
         tile=_tile_settings(tile),
         threads=threads,
+        cyclists=cyclists,
     )
     session = _session(path, settings.threads)
     metadata = dict(session.get_modelmeta().custom_metadata_map)
@@ -395,7 +463,19 @@ def load_detector(
     if conf is None:
         settings = replace(settings, conf=DEFAULT_CONF.get(lay.name, FALLBACK_CONF))
     settings = replace(settings, classes=class_ids_for(classes, class_names))
+    mode = batch_mode if batch_mode != "auto" else "batch"
+    if mode == "batch" and _dim(spec.shape[0]) == 1:
+        batched = _batchable_session(session, path, spec, input_hw, settings.threads)
+        if batched is not None:
+            session, spec = batched, _image_input(batched, path)
+        else:
+            mode = "concurrent" if batch_mode == "auto" else "sequential"
     log.info(
-        "loaded %s: layout %s, input %s, %d classes", path, lay.name, input_hw, len(class_names)
+        "loaded %s: layout %s, input %s, %d classes, crops run: %s",
+        path,
+        lay.name,
+        input_hw,
+        len(class_names),
+        mode,
     )
-    return Detector(session, path, lay, class_names, spec, input_hw, settings)
+    return Detector(session, path, lay, class_names, spec, input_hw, settings, mode)

@@ -94,7 +94,24 @@ def test_merge_drops_cut_box_covered_by_whole_box():
 def test_mapping_constant():
     assert KITTI_TO_COCO["Car"] == ("car", "truck", "bus") == KITTI_TO_COCO["Truck"]
     assert KITTI_TO_COCO["Pedestrian"] == ("person",)
-    assert set(KITTI_TO_COCO["Cyclist"]) == {"person", "bicycle"}
+    assert set(KITTI_TO_COCO["Cyclist"]) == {"person", "bicycle", "cyclist"}
+
+
+def test_truncated_labels_are_not_evaluated():
+    half_out = KittiLabel("Car", 0.6, 0, 0.0, (0, 100, 80, 160), (1.5, 1.6, 4.0), (0, 1, 10), 0.0)
+    r = match_to_labels([], [half_out])
+    assert r.label_status == ("ignored",) and r.fn == 0
+    assert match_to_labels([], [half_out], max_truncation=0.7).fn == 1
+
+
+def test_merged_cyclist_matches_a_cyclist_label():
+    cyclist = lab("Cyclist", [100, 100, 160, 200])
+    r = match_to_labels([det("cyclist", [102, 100, 160, 200])], [cyclist])
+    assert (r.tp, r.fp, r.fn) == (1, 0, 0)
+    r = match_to_labels(
+        [det("cyclist", [300, 100, 360, 200])], [lab("Pedestrian", [300, 100, 360, 200])]
+    )
+    assert (r.tp, r.fp, r.fn) == (0, 1, 1)  # a cyclist is not a pedestrian
 
 
 def test_match_tp_fp_fn_and_class_mapping():

@@ -4,7 +4,7 @@ Public API::
 
     from lidarcam.detectors import load_detector, label_detections, Detection
 
-    det = load_detector("default")              # bundled NanoDet-m (COCO, Apache-2.0)
+    det = load_detector("default")              # bundled YOLOX-Nano (COCO, Apache-2.0)
     det = load_detector("yolov8n.onnx", conf=0.25, classes=["car", "person"])
     for d in det(image_bgr):                    # (H, W, 3) uint8 BGR
         print(d.label, d.score, d.box_xyxy)     # box in pixels of image_bgr

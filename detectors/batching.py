@@ -1,4 +1,5 @@
-"""Making a fixed batch-1 ONNX detector take a batch (the tiles of one image in one run).
+"""ONNX graph preparation: weights out of the graph inputs, and making a fixed batch-1
+detector take a batch (the tiles of one image in one run).
 
 Many exports fix the batch dimension at 1 (the input ``[1, 3, H, W]`` and reshapes with a
 literal 1 or a batch-folded channel count). :func:`batch_rewrite` renames the input's and
@@ -19,12 +20,39 @@ the rewritten model only when they agree. ``onnx`` is needed (imported lazily).
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 
 log = logging.getLogger(__name__)
 
 BATCH_DIM = "batch"
+
+
+STRIP_MAX_BYTES = 64 * 2**20
+
+
+def without_initializer_inputs(path: Path) -> bytes | None:
+    """The model with its weights removed from the graph inputs (old exports list them as
+    inputs, which stops onnxruntime folding them: NanoDet-m 416 runs ~20 % slower), or None
+    when nothing to strip, the file is large, or the optional ``onnx`` package is absent."""
+    try:
+        import onnx
+    except ImportError:
+        return None
+    try:
+        if path.stat().st_size > STRIP_MAX_BYTES:
+            return None
+        model = onnx.load(str(path))
+    except Exception:  # not ONNX: let onnxruntime report it
+        return None
+    weights = {init.name for init in model.graph.initializer}
+    inputs = [i for i in model.graph.input if i.name not in weights]
+    if len(inputs) == len(model.graph.input):
+        return None
+    del model.graph.input[:]
+    model.graph.input.extend(inputs)
+    return model.SerializeToString()
 
 
 def _constant_values(model):

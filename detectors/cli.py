@@ -14,8 +14,9 @@ def add_detector_options(p: argparse.ArgumentParser, model_default: str | None =
     p.add_argument(
         "--model",
         default=model_default,
-        help="ONNX detector: 'default' (bundled NanoDet-m 320, COCO) or a path "
-        "(ultralytics YOLOv5/v8/11/v10/26, YOLO-FastestV2, NanoDet)",
+        help="ONNX detector: 'default' (bundled YOLOX-Nano 416, COCO), 'nanodet_m_320' or a "
+        "path (ultralytics YOLOv5/v8/11/v10/26, YOLOX, YOLO-FastestV2, FastestDet, NanoDet, "
+        "PP-PicoDet)",
     )
     p.add_argument("--layout", default="auto", help="output layout (default: from the shapes)")
     p.add_argument("--conf", type=float, default=None, help="score threshold (default: family's)")

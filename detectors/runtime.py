@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lidarcam.detectors.cyclists import merge_cyclists
+from lidarcam.detectors.batching import without_initializer_inputs
+from lidarcam.detectors.cyclists import merge_cyclists, road_class_names
 from lidarcam.detectors.detection import Detection, detections_from_arrays
 from lidarcam.detectors.labels import MODELS_DIR, class_ids_for, resolve_names
 from lidarcam.detectors.layouts import Layout, identify_layout
@@ -23,10 +24,19 @@ from lidarcam.errors import ConfigError, DataError
 
 log = logging.getLogger(__name__)
 
-DEFAULT_MODEL = MODELS_DIR / "nanodet_m_320.onnx"
-# Score threshold when none is given: NanoDet's quality scores need a higher one (measured on
-# the KITTI frames, scripts/bench_detectors.py); 0.3 for the other families.
-DEFAULT_CONF = {"nanodet": 0.4, "nanodet-plus": 0.4}
+# YOLOX-Nano 416, tiled: the best recall and precision of the permissive models on the 18
+# labelled KITTI frames, and the fastest but FastestDet (scripts/bench_detectors.py).
+DEFAULT_MODEL = MODELS_DIR / "yolox_nano_416.onnx"
+# Score threshold when none is given, per family: the best F1 (recall/precision) over the
+# tiled runs on the labelled KITTI frames (scripts/bench_detectors.py --sweep); 0.3 else.
+DEFAULT_CONF = {
+    "nanodet": 0.45,
+    "nanodet-plus": 0.45,
+    "yolox": 0.55,
+    "picodet": 0.45,
+    "fastestdet": 0.75,
+    "yolo-fastestv2": 0.4,
+}
 FALLBACK_CONF = 0.3
 DEFAULT_INPUT_SIZE = 640  # for models with a dynamic input size and no ``imgsz`` metadata
 _DTYPES = {"tensor(float)": np.float32, "tensor(float16)": np.float16}
@@ -88,37 +98,11 @@ def _session(path: Path, threads: int, source: str | bytes | None = None, quiet:
     # without; the same CPU time when idle).
     options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     try:
-        source = source or _without_initializer_inputs(path) or str(path)
+        source = source or without_initializer_inputs(path) or str(path)
         return ort.InferenceSession(source, options, providers=["CPUExecutionProvider"])
     except Exception as exc:  # onnxruntime raises its own pybind exception types
         first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
         raise DataError(f"{path}: not a loadable ONNX model ({first})") from None
-
-
-STRIP_MAX_BYTES = 64 * 2**20
-
-
-def _without_initializer_inputs(path: Path) -> bytes | None:
-    """The model with its weights removed from the graph inputs (old exports list them as
-    inputs, which stops onnxruntime folding them: NanoDet-m 416 runs ~20 % slower), or None
-    when nothing to strip, the file is large, or the optional ``onnx`` package is absent."""
-    try:
-        import onnx
-    except ImportError:
-        return None
-    try:
-        if path.stat().st_size > STRIP_MAX_BYTES:
-            return None
-        model = onnx.load(str(path))
-    except Exception:  # not ONNX: let onnxruntime report it
-        return None
-    weights = {init.name for init in model.graph.initializer}
-    inputs = [i for i in model.graph.input if i.name not in weights]
-    if len(inputs) == len(model.graph.input):
-        return None
-    del model.graph.input[:]
-    model.graph.input.extend(inputs)
-    return model.SerializeToString()
 
 
 BATCH_MODES = ("batch", "concurrent", "sequential")
@@ -133,7 +117,7 @@ def _batchable_session(session, path: Path, spec, input_hw, threads: int):
     from lidarcam.detectors.batching import batch_matches_single, batch_rewrite
 
     try:
-        source = _without_initializer_inputs(path) or path.read_bytes()
+        source = without_initializer_inputs(path) or path.read_bytes()
         rewritten = batch_rewrite(source)
     except Exception as exc:  # a graph the onnx package cannot parse: keep the original
         log.debug("%s: no batch rewrite (%s)", path, exc)
@@ -350,6 +334,19 @@ class Detector:
         return merge_cyclists(detections) if self.settings.cyclists else detections
 
 
+def _class_filter(classes, names):
+    """``"all"`` -> None; ``"road"`` -> the road-scene classes among ``names`` (all when the
+    model has none); else unchanged."""
+    if isinstance(classes, str) and classes.lower() in ("all", "road"):
+        if classes.lower() == "all":
+            return None
+        road = road_class_names(names)
+        if not road:
+            log.warning("no road-scene classes among the model's names: keeping all classes")
+        return road or None
+    return classes
+
+
 def resolve_model_path(model: str | os.PathLike) -> Path:
     """``"default"``, a bundled model's stem (``"nanodet_m_320"``) or a file path."""
     if str(model) == "default":
@@ -389,14 +386,17 @@ def load_detector(
     """Load an ONNX detector for CPU inference.
 
     Args:
-        model: ``"default"`` (the bundled NanoDet-m), a bundled model's name, or a path to an
-            ``.onnx`` file (ultralytics YOLOv5/v8/11/v10/26 export, YOLO-FastestV2, NanoDet).
+        model: ``"default"`` (the bundled YOLOX-Nano), a bundled model's name, or a path to
+            an ``.onnx`` file (ultralytics YOLOv5/v8/11/v10/26 export, YOLOX, YOLO-FastestV2,
+            FastestDet, NanoDet, PP-PicoDet).
         layout: ``"auto"`` (recognise from the output shapes) or a name of
             :data:`lidarcam.detectors.layouts.LAYOUTS` to force.
         conf: minimum detection score; None = the family's default (:data:`DEFAULT_CONF`,
-            0.4 for NanoDet, else 0.3).
+            e.g. 0.55 for YOLOX, 0.45 for NanoDet; 0.3 for ultralytics models).
         iou: NMS IoU threshold (class-wise; also merges tiles).
-        classes: keep only these classes (names or ids); None = all.
+        classes: keep only these classes (names or ids); None or ``"all"`` = all; ``"road"``
+            = the road-scene classes (:data:`lidarcam.detectors.cyclists.ROAD_CLASSES` and
+            any class named like a cone).
         tile: ``"auto"`` (tile images whose aspect ratio is far from the model's), ``"on"``,
             ``"off"`` (or True/False), or a :class:`TileSettings`.
         names: class names (a sequence, or a ``.names``/``.txt``/YAML file); default from the
@@ -462,7 +462,9 @@ def load_detector(
         lay = replace(lay, num_classes=len(class_names))
     if conf is None:
         settings = replace(settings, conf=DEFAULT_CONF.get(lay.name, FALLBACK_CONF))
-    settings = replace(settings, classes=class_ids_for(classes, class_names))
+    settings = replace(
+        settings, classes=class_ids_for(_class_filter(classes, class_names), class_names)
+    )
     mode = batch_mode if batch_mode != "auto" else "batch"
     if mode == "batch" and _dim(spec.shape[0]) == 1:
         batched = _batchable_session(session, path, spec, input_hw, settings.threads)

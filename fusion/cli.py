@@ -31,12 +31,17 @@ def add_box_source(p: argparse.ArgumentParser) -> None:
     src.add_argument(
         "--model",
         default=None,
-        help="ONNX detector: 'default' (bundled NanoDet-m) or a path to .onnx",
+        help="ONNX detector: 'default' (bundled YOLOX-Nano) or a path to .onnx",
     )
     p.add_argument("--conf", type=float, default=None, help="detector score threshold")
     p.add_argument("--iou", type=float, default=0.5, help="detector NMS IoU threshold")
     p.add_argument(
-        "--classes", nargs="+", default=None, help="keep only these detector classes (names or ids)"
+        "--classes",
+        nargs="+",
+        default=["road"],
+        help="detector classes kept: 'road' (default: person, bicycle, car, motorcycle, bus, "
+        "truck and any cone class; a person riding a bicycle becomes one 'cyclist'), 'all', "
+        "or names/ids",
     )
     p.add_argument(
         "--tile",
@@ -77,7 +82,8 @@ def detector_from_args(args):
         return None
     from lidarcam.detectors import load_detector
 
-    kwargs = {"iou": args.iou, "tile": args.tile, "classes": args.classes}
+    classes = args.classes[0] if args.classes in (["road"], ["all"]) else args.classes
+    kwargs = {"iou": args.iou, "tile": args.tile, "classes": classes, "cyclists": True}
     if args.conf is not None:
         kwargs["conf"] = args.conf
     return load_detector(args.model, **kwargs)

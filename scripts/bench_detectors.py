@@ -1,14 +1,21 @@
 """Benchmark ONNX detectors on KITTI labelled frames: recall, precision and latency.
 
-For each model and tiling mode: pooled recall/precision at IoU 0.5 (vehicles + people, box
-height >= 25 px, occlusion <= 1; see ``lidarcam.detectors.evaluate``) over the labelled
-frames, and the latency of one detector call (pre-processing, inference, decoding, NMS)
-on a 1242×375 frame: median and 90th percentile of ``--runs`` timed calls after warm-up,
-wall-clock and process CPU time (the CPU time does not grow when other processes load the
-machine; wall time does). ``--with-fusion`` also times detection + LiDAR fusion per frame.
+For each model, tiling mode and way of running the tiles (one batch, batch-1 runs on
+threads, one by one): pooled recall/precision at IoU 0.5 (vehicles + people, box height
+>= 25 px, occlusion <= 1, truncation <= 0.5, DontCare ignored; see
+``lidarcam.detectors.evaluate``) over the labelled frames, and the latency of one detector
+call (pre-processing, inference, decoding, NMS) on a 1242×375 frame: median and 90th
+percentile of ``--runs`` timed calls after warm-up, wall-clock and process CPU time (the CPU
+time grows much less than wall time when other processes load the machine).
+``--with-fusion`` also times detection + LiDAR fusion per frame.
 
-    .venv/bin/python scripts/bench_detectors.py                       # models in ../shared
+``--sweep T1 T2 ...`` also scores each model at these score thresholds (detections of one
+run at the lowest threshold, filtered: the same as a run at each threshold except where a
+tile merge involved a box below it) to choose a family's default threshold.
+
+    .venv/bin/python scripts/bench_detectors.py          # every model in ../shared + default
     .venv/bin/python scripts/bench_detectors.py --models default --runs 30 --out bench.json
+    .venv/bin/python scripts/bench_detectors.py --tile on --batch-mode batch sequential
 """
 
 from __future__ import annotations
@@ -28,11 +35,11 @@ from lidarcam.io import write_json
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
-DEFAULT_MODELS = [
-    str(SHARED / "models" / "nanodet_m_320.onnx"),
-    str(SHARED / "models" / "nanodet_m_416.onnx"),
-    str(SHARED / "models" / "yolo_fastestv2_352.onnx"),
-]
+
+
+def default_models() -> list[str]:
+    """The bundled default, then every .onnx in ../shared/models."""
+    return ["default", *sorted(str(p) for p in (SHARED / "models").glob("*.onnx"))]
 
 
 def evaluate(detector, kitti: KittiObject, frames, images) -> dict:
@@ -43,6 +50,21 @@ def evaluate(detector, kitti: KittiObject, frames, images) -> dict:
         results.append(result)
         per_frame[frame] = result.counts["all"]
     return {"pooled": summarise(results), "frames": per_frame}
+
+
+def sweep(detector, kitti: KittiObject, frames, images, thresholds) -> list[dict]:
+    """Pooled recall/precision at each threshold (detections of one run, filtered)."""
+    dets = {f: detector(images[f], source=f) for f in frames}
+    rows = []
+    for t in thresholds:
+        results = [
+            match_to_labels([d for d in dets[f] if d.score >= t], kitti.labels(f)) for f in frames
+        ]
+        pooled = summarise(results)["all"]
+        r, p = pooled["recall"] or 0.0, pooled["precision"] or 0.0
+        f1 = 2 * r * p / (r + p) if r + p else 0.0
+        rows.append({"conf": t, **pooled, "f1": f1})
+    return rows
 
 
 def latency_ms(call, runs: int, warmup: int = 3) -> dict:
@@ -66,14 +88,82 @@ def latency_ms(call, runs: int, warmup: int = 3) -> dict:
     }
 
 
+def _fmt(v) -> str:
+    return "nan" if v is None else f"{v:.2f}"
+
+
+def bench_row(model, tile, conf, batch_mode, args, kitti, frames, images, lat_frame) -> dict:
+    tiles = TileSettings(mode=tile, full_image=args.full_image, max_tiles=args.max_tiles)
+    det = load_detector(model, conf=conf, tile=tiles, batch_mode=batch_mode, cyclists=args.cyclists)
+    row = {
+        "model": Path(str(det.path)).name if model != "default" else f"default ({det.path.name})",
+        "layout": det.layout.name,
+        "tile": tile,
+        "conf": det.settings.conf,
+        "batch_mode": det.batch_mode,
+        "crops_per_frame": max(1, len(det.crops_for((1242, 375)))),
+        **evaluate(det, kitti, frames, images),
+    }
+    if args.runs > 0:
+        row["latency"] = latency_ms(lambda: det(images[lat_frame]), args.runs)
+    if args.runs > 0 and args.with_fusion:
+        from lidarcam.fusion.kitti import fuse_kitti_frame
+
+        row["latency_with_fusion"] = latency_ms(
+            lambda: fuse_kitti_frame(kitti, lat_frame, det), args.runs
+        )
+    if args.sweep:
+        low = load_detector(
+            model, conf=min(args.sweep), tile=tiles, batch_mode=batch_mode, cyclists=args.cyclists
+        )
+        row["sweep"] = sweep(low, kitti, frames, images, sorted(args.sweep))
+    return row
+
+
+def print_row(row) -> None:
+    p = row["pooled"]
+    lat = row.get("latency", {})
+    print(
+        f"| {row['model']} | {row['tile']} | {row['batch_mode']} | {row['conf']:.2f} | "
+        f"{row['crops_per_frame']} | {_fmt(p['all']['recall'])} | {_fmt(p['all']['precision'])} | "
+        f"{_fmt(p['vehicles']['recall'])} / {_fmt(p['vehicles']['precision'])} | "
+        f"{_fmt(p['people']['recall'])} / {_fmt(p['people']['precision'])} | "
+        f"{p['all']['tp']}/{p['all']['fp']}/{p['all']['fn']} | "
+        f"{lat.get('median_ms', np.nan):.1f} | {lat.get('cpu_median_ms', np.nan):.1f} |",
+        flush=True,
+    )
+    if "latency_with_fusion" in row:
+        fused = row["latency_with_fusion"]
+        print(
+            f"  {row['model']} tile {row['tile']}: read + detect + fuse median "
+            f"{fused['median_ms']:.1f} ms (CPU {fused['cpu_median_ms']:.1f} ms)",
+            file=sys.stderr,
+        )
+    for s in row.get("sweep", []):
+        print(
+            f"    conf {s['conf']:.2f}: recall {_fmt(s['recall'])} precision "
+            f"{_fmt(s['precision'])} F1 {s['f1']:.3f} (tp {s['tp']} fp {s['fp']} fn {s['fn']})",
+            file=sys.stderr,
+        )
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--kitti", default=str(SHARED / "data" / "kitti_object" / "training"))
-    parser.add_argument("--models", nargs="+", default=DEFAULT_MODELS)
+    parser.add_argument("--models", nargs="+", default=None, help="default: all (see above)")
     parser.add_argument("--tile", nargs="+", default=["off", "on"], choices=["off", "on", "auto"])
     parser.add_argument(
         "--conf", type=float, nargs="+", default=[None], help="default: the family's"
     )
+    parser.add_argument(
+        "--batch-mode",
+        nargs="+",
+        default=["auto"],
+        choices=["auto", "batch", "concurrent", "sequential"],
+        help="how the tiles of one image run (compare latencies)",
+    )
+    parser.add_argument("--sweep", type=float, nargs="+", default=None, help="thresholds")
+    parser.add_argument("--cyclists", action="store_true", help="merge person over bicycle")
     parser.add_argument("--runs", type=int, default=20, help="timed runs per configuration")
     parser.add_argument("--latency-frame", default=None, help="frame id (default: first 1242 wide)")
     parser.add_argument("--full-image", action="store_true", help="tiles + a whole-image pass")
@@ -93,52 +183,21 @@ def main(argv=None) -> int:
     images = {f: kitti.image(f) for f in frames}
     wide = [f for f in frames if images[f].shape[:2] == (375, 1242)]
     lat_frame = args.latency_frame or (wide[0] if wide else frames[0])
+    print(
+        f"{len(frames)} frames; latency on {lat_frame}, {args.runs} runs; {os.cpu_count()} "
+        f"cores, load average {os.getloadavg()[0]:.1f}\n"
+        "| model | tile | crops run | conf | crops | recall | precision | vehicles R/P | "
+        "people R/P | tp/fp/fn | wall median ms | CPU median ms |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|"
+    )
     rows = []
-    for model in args.models:
+    for model in args.models or default_models():
         for tile in args.tile:
-            for k, conf in enumerate(args.conf):
-                tiles = TileSettings(
-                    mode=tile, full_image=args.full_image, max_tiles=args.max_tiles
-                )
-                det = load_detector(model, conf=conf, tile=tiles)
-                row = {
-                    "model": Path(str(det.path)).name,
-                    "tile": tile,
-                    "conf": det.settings.conf,
-                    "crops_per_frame": max(1, len(det.crops_for((1242, 375)))),
-                    **evaluate(det, kitti, frames, images),
-                }
-                if k == 0 and args.runs > 0:
-                    row["latency"] = latency_ms(lambda d=det: d(images[lat_frame]), args.runs)
-                if k == 0 and args.runs > 0 and args.with_fusion:
-                    from lidarcam.fusion.kitti import fuse_kitti_frame
-
-                    row["latency_with_fusion"] = latency_ms(
-                        lambda d=det: fuse_kitti_frame(kitti, lat_frame, d), args.runs
-                    )
-                rows.append(row)
-                p = {
-                    g: {k: (float("nan") if v is None else v) for k, v in c.items()}
-                    for g, c in row["pooled"].items()
-                }
-                if "latency_with_fusion" in row:
-                    fused = row["latency_with_fusion"]
-                    print(
-                        f"  {row['model']} tile {tile}: read + detect + fuse median "
-                        f"{fused['median_ms']:.1f} ms (CPU {fused['cpu_median_ms']:.1f} ms)",
-                        file=sys.stderr,
-                    )
-                lat = row.get("latency", {}).get("median_ms", float("nan"))
-                cpu = row.get("latency", {}).get("cpu_median_ms", float("nan"))
-                print(
-                    f"| {row['model']} | {tile} | {det.settings.conf:.2f} | "
-                    f"{row['crops_per_frame']} | "
-                    f"{p['all']['recall']:.2f} | {p['all']['precision']:.2f} | "
-                    f"{p['vehicles']['recall']:.2f} / {p['vehicles']['precision']:.2f} | "
-                    f"{p['people']['recall']:.2f} / {p['people']['precision']:.2f} | "
-                    f"{p['all']['tp']}/{p['all']['fp']}/{p['all']['fn']} | {lat:.1f} | {cpu:.1f} |",
-                    flush=True,
-                )
+            for conf in args.conf:
+                for mode in args.batch_mode:
+                    row = bench_row(model, tile, conf, mode, args, kitti, frames, images, lat_frame)
+                    rows.append(row)
+                    print_row(row)
     if args.out:
         write_json(
             args.out,
@@ -148,8 +207,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    print(
-        "| model | tile | conf | crops | recall | precision | vehicles R/P | people R/P | "
-        "tp/fp/fn | latency median ms | CPU ms |\n|---|---|---|---|---|---|---|---|---|---|---|"
-    )
     sys.exit(main())

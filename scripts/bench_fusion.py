@@ -84,9 +84,11 @@ def main() -> None:
         from lidarcam.detectors import load_detector
 
         detector = load_detector(args.model)
+        print(f"{detector!r}, tiles run: {detector.batch_mode}")
     print(
-        f"{args.runs} runs per number, median; wall ms (CPU ms); load average "
-        f"{os.getloadavg()[0]:.1f}"
+        f"{args.runs} runs per number ({max(10, args.runs // 3)} for detect+fuse), median; "
+        f"wall ms (CPU ms: process time, all threads); load average {os.getloadavg()[0]:.1f} "
+        f"on {os.cpu_count()} cores"
     )
     print(
         f"{'frame':7s} {'points':>7s} {'boxes':>5s} {'read':>15s} {'lidarcam':>15s} "

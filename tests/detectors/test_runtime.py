@@ -169,7 +169,7 @@ def test_nanodet_pairs_outputs_by_shape_not_name(tmp_path):
     outputs = [cls[8], reg[32], reg[8], cls[32], reg[16], cls[16]]
     names = ["cls_score0", "bbox_pred0", "cls_score1", "bbox_pred1", "cls_score2", "bbox_pred2"]
     det = load_detector(constant_model(tmp_path / "n.onnx", outputs, names=names), tile="off")
-    assert det.layout.name == "nanodet" and det.settings.conf == 0.4  # family default
+    assert det.layout.name == "nanodet" and det.settings.conf == 0.45  # family default
     (d,) = det(black(320, 320))
     assert d.label == "car" and d.score == pytest.approx(0.8, abs=1e-4)
     np.testing.assert_allclose(d.box_xyxy, [88 - 16, 120 - 32, 88 + 48, 120 + 64], atol=1e-2)
@@ -312,16 +312,16 @@ def test_bad_images(tmp_path, image, message):
 
 
 def test_weights_listed_as_inputs_are_stripped(tmp_path):
-    from lidarcam.detectors.runtime import _without_initializer_inputs
+    from lidarcam.detectors.batching import without_initializer_inputs
 
     path = constant_model(tmp_path / "v8.onnx", [yolov8_output([[160, 160, 64, 32]], [[0.9]])])
-    assert _without_initializer_inputs(path) is None  # nothing to strip
+    assert without_initializer_inputs(path) is None  # nothing to strip
     model = onnx.load(str(path))
     init = model.graph.initializer[0]
     model.graph.input.append(helper.make_tensor_value_info(init.name, init.data_type, []))
     old = tmp_path / "old_export.onnx"
     onnx.save(model, str(old))
-    assert _without_initializer_inputs(old) is not None
+    assert without_initializer_inputs(old) is not None
     det = load_detector(old, tile="off", names=["a"])
     assert det.session.get_inputs()[0].name == "images" and len(det.session.get_inputs()) == 1
     assert len(det(black(320, 320))) == 1

@@ -93,7 +93,9 @@ def _fmt(v) -> str:
 
 
 def bench_row(model, tile, conf, batch_mode, args, kitti, frames, images, lat_frame) -> dict:
-    tiles = TileSettings(mode=tile, full_image=args.full_image, max_tiles=args.max_tiles)
+    tiles = TileSettings(
+        mode=tile, full_image=args.full_image, max_tiles=args.max_tiles, overlap=args.overlap
+    )
     det = load_detector(model, conf=conf, tile=tiles, batch_mode=batch_mode, cyclists=args.cyclists)
     row = {
         "model": Path(str(det.path)).name if model != "default" else f"default ({det.path.name})",
@@ -168,6 +170,7 @@ def main(argv=None) -> int:
     parser.add_argument("--latency-frame", default=None, help="frame id (default: first 1242 wide)")
     parser.add_argument("--full-image", action="store_true", help="tiles + a whole-image pass")
     parser.add_argument("--max-tiles", type=int, default=3)
+    parser.add_argument("--overlap", type=float, default=0.2, help="tile overlap fraction")
     parser.add_argument(
         "--with-fusion",
         action="store_true",

@@ -23,7 +23,7 @@ def test_detect_writes_json_and_drawings_and_skips_bad_files(tmp_path, sample_ki
     args = _parse(["detect", str(image), str(bad), "--out", str(tmp_path / "out"), "--draw"])
     assert args.func(args) == 0
     report = json.loads((tmp_path / "out" / "detections.json").read_text())
-    assert report["detector"]["layout"] == "nanodet" and report["failed"] == 1
+    assert report["detector"]["layout"] == "yolox" and report["failed"] == 1
     good, broken = report["images"]
     assert good["width"] == 1224 and good["error"] is None and len(good["detections"]) >= 5
     assert set(good["detections"][0]) == {"box_xyxy", "score", "class_id", "label"}

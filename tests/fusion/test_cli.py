@@ -152,3 +152,20 @@ def test_plate_mode_names_the_missing_flag(tmp_path, capsys):
         == 2
     )
     assert "--shrink 0.6: expected a fraction in [0, 0.5)" in capsys.readouterr().err
+
+
+def test_fuse_keeps_road_classes_and_merges_cyclists_unless_all():
+    import argparse
+
+    from lidarcam.fusion.cli import add_box_source, detector_from_args
+
+    parser = argparse.ArgumentParser()
+    add_box_source(parser)
+    road = detector_from_args(parser.parse_args(["--model", "default"]))
+    kept = sorted(road.names[c] for c in road.settings.classes)
+    assert kept == ["bicycle", "bus", "car", "motorbike", "person", "truck"]
+    assert road.settings.cyclists
+    everything = detector_from_args(parser.parse_args(["--model", "default", "--classes", "all"]))
+    assert everything.settings.classes is None
+    cars = detector_from_args(parser.parse_args(["--model", "default", "--classes", "car"]))
+    assert [cars.names[c] for c in cars.settings.classes] == ["car"]

@@ -147,8 +147,7 @@ def test_every_package_has_a_public_face(module):
     names = [
         t.id
         for node in tree.body
-        if isinstance(node, ast.Assign)
-        for t in node.targets
+        for t in (node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)])
         if isinstance(t, ast.Name)
     ]
     assert "__all__" in names, f"{MODULES[module].relative_to(REPO)} declares no __all__"

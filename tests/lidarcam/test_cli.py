@@ -68,3 +68,21 @@ def test_the_faces_import_nothing_heavy():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[] []"
+
+
+def test_an_unexpected_exception_is_one_line_with_a_pointer_to_verbose(monkeypatch, capsys):
+    from lidarcam.fusion import cli as fusion_cli
+
+    def boom(_args):
+        raise ZeroDivisionError("division by zero\nsecond line")
+
+    monkeypatch.setattr(fusion_cli, "run_project", boom)
+    argv = ["project", "--kitti", "x", "--frame", "1", "--out", "o"]
+    assert cli.main(argv) == 3
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "lidarcam project: internal error: ZeroDivisionError: division by zero "
+        "(a bug; run with -v for the traceback and report it)"
+    )
+    assert cli.main(["-v", *argv]) == 3
+    assert "Traceback" in capsys.readouterr().err

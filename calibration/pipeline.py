@@ -266,6 +266,8 @@ def _write_outputs(out_dir, report, inputs, outcomes, camera, settings, timing) 
         settings.export_ros,
         report.lidar_ring_corrections,
         report.covariance_method,
+        settings.ros_parent_frame,
+        settings.ros_child_frame,
     )
     t0 = time.perf_counter()
     if settings.figures:

@@ -79,6 +79,8 @@ class CalibrationSettings:
         overlay_scale: overlay image size relative to the input image.
         export_kitti, export_ros: also write ``calib_velo_to_cam.txt`` /
             ``static_transform_publisher.txt``.
+        ros_parent_frame, ros_child_frame: frame ids of the ROS export: the LiDAR's (parent)
+            and the camera's optical frame (child; x right, y down, z forward).
         guide_lidar, guide_after, guide_margin_m: once ``guide_after`` captures have
             features, estimate the extrinsic (again at 2x, 4x ... as many) and look for the
             board in the next clouds first inside a box of half-size board half-diagonal +
@@ -104,6 +106,8 @@ class CalibrationSettings:
     overlay_scale: float = 0.5
     export_kitti: bool = False
     export_ros: bool = False
+    ros_parent_frame: str = "lidar"
+    ros_child_frame: str = "camera"
     board_size_tolerance_m: float = 0.06
     guide_lidar: bool = True
     guide_after: int = 4

@@ -16,11 +16,13 @@ from __future__ import annotations
 import csv
 import logging
 import re
+import unicodedata
 from pathlib import Path
 
 import numpy as np
 
 from lidarcam.errors import DataError
+from lidarcam.limits import limits
 
 log = logging.getLogger(__name__)
 
@@ -38,8 +40,13 @@ FIELD_WORDS = {
 }
 NAME_HEADERS = ("cone", "cones", "name", "names", "id", "label")
 TRUTH_WORDS = ("true", "truth", "actual", "ground truth", "reference", "tape")
-_UNIT = re.compile(r"\s*[\(\[]\s*m\s*[\)\]]\s*$", re.IGNORECASE)
-_COLUMN = re.compile(r"^(?P<prefix>.*?)[\s_]+(?P<field>x|y|distance|dist|range|error|err)$", re.I)
+_FIELD_WORDS_LONGEST_FIRST = sorted(FIELD_WORDS, key=len, reverse=True)
+# control (Cc) and invisible format (Cf) characters, line/paragraph separators: never part of
+# a header or a name (NUL, escape sequences, a BOM or a zero-width space inside a cell)
+_CONTROL = re.compile(
+    "[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f\xad\u0600-\u0605\u061c\u06dd\u070f\u180e"
+    "\u200b-\u200f\u2028-\u202e\u2060-\u2064\u2066-\u206f\ufeff\ufff9-\ufffb]"
+)
 _PAIR_ERROR = re.compile(r"^error\b\s*(?:\((?P<expr>[^)]*)\))?\s*$", re.IGNORECASE)
 _DECIMAL_COMMA = re.compile(r"^[+-]?\d+,\d+$")
 
@@ -49,6 +56,14 @@ class TableCells:
 
     def __init__(self, path: Path, text: str):
         self.path = path
+        control = _CONTROL.search(text)
+        if control:
+            line = text.count("\n", 0, control.start()) + 1
+            column = control.start() - text.rfind("\n", 0, control.start())
+            raise DataError(
+                f"{path}: line {line}, character {column}: control or invisible character "
+                f"U+{ord(control.group()):04X} in the table text"
+            )
         lines = text.splitlines()
         numbered = [(n, s) for n, s in enumerate(lines, 1) if s.strip()]
         if not numbered:
@@ -57,6 +72,12 @@ class TableCells:
         self.separator = detect_separator(path, header_line, header_text)
         self.header_line = header_line
         self.header = [" ".join(c.split()) for c in self._split(header_text)]
+        max_columns = limits().max_columns
+        if len(self.header) > max_columns:
+            raise DataError(
+                f"{path}: line {header_line}: {len(self.header)} columns, more than the limit "
+                f"(max_columns = {max_columns})"
+            )
         body = numbered[1:]
         # trailing notes: non-numeric lines without any separator after the last data line
         cut = len(body)
@@ -80,6 +101,10 @@ class TableCells:
             self.rows.append((n, cells))
         if not self.rows:
             raise DataError(f"{path}: empty table: a header on line {header_line} but no data rows")
+        for n, cells in [(header_line, self.header), *self.rows]:
+            for j, cell in enumerate(cells):
+                if not cell.isprintable():  # fast path: almost every cell is printable
+                    _check_visible(path, n, j, cell)
 
     def check_widths(self, pairs: bool = False) -> None:
         """Every data line must have the header's number of cells (trailing empty cells
@@ -128,6 +153,16 @@ class TableCells:
         return value
 
 
+def _check_visible(path: Path, line: int, column: int, cell: str) -> None:
+    """DataError for a control, format (invisible) or line-separator character in a cell."""
+    for ch in cell:
+        if unicodedata.category(ch) in ("Cc", "Cf", "Zl", "Zp") and ch != "\t":
+            raise DataError(
+                f"{path}: line {line}, column {column + 1}: control or invisible character "
+                f"U+{ord(ch):04X} in {cell[:40]!r}"
+            )
+
+
 def is_number(text: str) -> bool:
     """True when ``text`` reads as a number (a decimal comma counts)."""
     try:
@@ -149,12 +184,31 @@ def detect_separator(path: Path, line: int, header: str) -> str:
 
 
 def field_of(header: str) -> tuple[str, str] | None:
-    """(prefix, field) of a wide-table header such as ``LiDAR Distance (m)``."""
-    text = _UNIT.sub("", header).strip()
-    m = _COLUMN.match(text)
-    if not m:
-        return None
-    return m.group("prefix").strip(), FIELD_WORDS[m.group("field").lower()]
+    """(prefix, field) of a wide-table header such as ``LiDAR Distance (m)``.
+
+    Linear in the header's length (no backtracking regular expression: a header of
+    thousands of separators is read as fast as a short one).
+    """
+    text = _strip_unit(header.strip())
+    lower = text.lower()
+    for word in _FIELD_WORDS_LONGEST_FIRST:
+        if lower.endswith(word):
+            head = text[: len(text) - len(word)]
+            if head and (head[-1].isspace() or head[-1] == "_"):
+                return head.rstrip().rstrip("_ \t\r\n\f\v").strip(), FIELD_WORDS[word]
+            return None
+    return None
+
+
+def _strip_unit(text: str) -> str:
+    """``text`` without a trailing ``(m)`` / ``[m]`` unit."""
+    if not text or text[-1] not in ")]":
+        return text
+    opening = "(" if text[-1] == ")" else "["
+    start = text.rfind(opening)
+    if start < 0 or text[start + 1 : -1].strip().lower() != "m":
+        return text
+    return text[:start].rstrip()
 
 
 def is_truth(prefix: str) -> bool:

@@ -57,6 +57,7 @@ from lidarcam.datasets.cone_records import (
     write_long_csv,
 )
 from lidarcam.errors import DataError
+from lidarcam.text_io import read_text
 
 __all__ = [
     "LONG_COLUMNS",
@@ -82,19 +83,13 @@ def read_cone_table(path: str | os.PathLike, pairs_sensor: str | None = None) ->
         pairs_sensor: sensor name for a pairs table (default: the file stem).
 
     Raises:
-        DataError: unreadable file, unknown separator, ragged row, non-numeric cell, missing
-            truth column, empty table, negative distance; the message names file, line, column.
+        DataError: unreadable file (missing, not UTF-8, over ``max_text_bytes`` /
+            ``max_text_lines``), a control character, more than ``max_columns`` columns,
+            unknown separator, ragged row, non-numeric cell, missing truth column, empty
+            table, negative distance; the message names file, line, column.
     """
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except FileNotFoundError as exc:
-        raise DataError(f"{path}: table file not found") from exc
-    except IsADirectoryError as exc:
-        raise DataError(f"{path}: is a directory, expected a table file") from exc
-    except UnicodeDecodeError as exc:
-        raise DataError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
-    cells = TableCells(path, text)
+    cells = TableCells(path, read_text(path, "table file"))
     layout = detect_layout(cells)
     cells.check_widths(pairs=layout == "pairs")
     if layout == "long":

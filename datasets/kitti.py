@@ -12,14 +12,22 @@ from pathlib import Path
 
 import numpy as np
 
-from lidarcam.camera import CameraModel
+from lidarcam.camera import MAX_IMAGE_SIDE, CameraModel
 from lidarcam.clouds import read_cloud
 from lidarcam.errors import DataError
-from lidarcam.geometry import make_transform
+from lidarcam.geometry import check_rotation, check_transform, make_transform
 from lidarcam.io import read_image
 from lidarcam.projection import camera_from_projection_matrix
+from lidarcam.text_io import read_key_values, read_text
 
 LABEL_FIELDS = 15  # 16 with a trailing score (detections)
+LABEL_NAMES = (
+    "truncated", "occluded", "alpha", "box x1", "box y1", "box x2", "box y2",
+    "height", "width", "length", "location x", "location y", "location z", "rotation_y",
+    "score",
+)  # fmt: skip
+MAX_BOX_PX = 1e5  # |box coordinate|: far beyond any image, still drawable
+MAX_LOCATION_M = 1e4  # |location| and dimensions of a labelled object
 VEHICLE_CLASSES = ("Car", "Van", "Truck")
 PEOPLE_CLASSES = ("Pedestrian", "Person_sitting", "Cyclist")
 
@@ -31,30 +39,55 @@ def read_velodyne(path: str | os.PathLike) -> np.ndarray:
     return np.column_stack([cloud.xyz, cloud.fields["intensity"]]).astype(np.float32)
 
 
-def _read_key_values(path: Path) -> dict[str, np.ndarray]:
-    if not path.is_file():
-        raise DataError(f"{path}: calibration file not found")
-    values: dict[str, np.ndarray] = {}
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        if ":" not in line:
-            continue
-        key, rest = line.split(":", 1)
-        try:
-            values[key.strip()] = np.array([float(x) for x in rest.split()], dtype=np.float64)
-        except ValueError:
-            if key.strip() in ("calib_time",):
-                continue
-            raise DataError(f"{path}:{n}: non-numeric value for {key.strip()!r}") from None
-    return values
+def _read_key_values(path: Path) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+    return read_key_values(path, what="calibration file")
 
 
-def _need(values: dict, path: Path, key: str, size: int, alt: str | None = None) -> np.ndarray:
+def _need(v, path: Path, key: str, size: int, alt: str | None = None) -> np.ndarray:
+    values, lines = v
     for k in (key, alt):
         if k and k in values:
             if values[k].size != size:
-                raise DataError(f"{path}: {k} has {values[k].size} numbers, expected {size}")
+                raise DataError(
+                    f"{path}:{lines[k]}: {k} has {values[k].size} numbers, expected {size}"
+                )
             return values[k]
     raise DataError(f"{path}: missing key {key!r}" + (f" (or {alt!r})" if alt else ""))
+
+
+def _where(v, path: Path, *keys: str) -> str:
+    line = next((v[1][k] for k in keys if k in v[1]), None)
+    return f"{path}:{line}" if line else str(path)
+
+
+def _projection(v, path: Path, key: str) -> np.ndarray:
+    """A rectified 3x4 projection matrix ``K [I | t]``: K = [[fx, s, cx], [0, fy, cy],
+    [0, 0, 1]] with fx, fy > 0 (so it can be inverted and gives a pinhole camera)."""
+    P = _need(v, path, key, 12).reshape(3, 4)
+    K = P[:, :3]
+    if (
+        K[0, 0] <= 0
+        or K[1, 1] <= 0
+        or abs(K[2, 2] - 1) > 1e-9
+        or max(abs(K[1, 0]), abs(K[2, 0]), abs(K[2, 1])) > 1e-9
+    ):
+        raise DataError(
+            f"{_where(v, path, key)}: {key} is not a rectified projection matrix K [I | t] "
+            f"(K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]], fx, fy > 0): {P.tolist()}"
+        )
+    return P
+
+
+def _rotation(v, path: Path, key: str, alt: str | None = None) -> np.ndarray:
+    R = _need(v, path, key, 9, alt).reshape(3, 3)
+    check_rotation(R, f"{_where(v, path, key, alt or key)}: {key}", tol=1e-4)
+    return R
+
+
+def _rigid(v, path: Path, key: str, alt: str | None = None) -> np.ndarray:
+    T = np.vstack([_need(v, path, key, 12, alt).reshape(3, 4), [0, 0, 0, 1]])
+    check_transform(T, f"{_where(v, path, key, alt or key)}: {key}", tol=1e-4)
+    return T
 
 
 @dataclass(frozen=True)
@@ -78,15 +111,13 @@ class KittiCalib:
     def from_file(cls, path: str | os.PathLike) -> KittiCalib:
         path = Path(path)
         v = _read_key_values(path)
-        P = {i: _need(v, path, f"P{i}", 12).reshape(3, 4) for i in range(4)}
-        R0 = _need(v, path, "R0_rect", 9, "R_rect").reshape(3, 3)
-        Tr = _need(v, path, "Tr_velo_to_cam", 12, "Tr_velo_cam").reshape(3, 4)
+        P = {i: _projection(v, path, f"P{i}") for i in range(4)}
+        R0 = _rotation(v, path, "R0_rect", "R_rect")
+        Tr = _rigid(v, path, "Tr_velo_to_cam", "Tr_velo_cam")
         T_imu = np.eye(4)
-        if "Tr_imu_to_velo" in v or "Tr_imu_velo" in v:
-            T_imu = np.vstack(
-                [_need(v, path, "Tr_imu_to_velo", 12, "Tr_imu_velo").reshape(3, 4), [0, 0, 0, 1]]
-            )
-        return cls(P, R0, np.vstack([Tr, [0, 0, 0, 1]]), T_imu, str(path))
+        if "Tr_imu_to_velo" in v[0] or "Tr_imu_velo" in v[0]:
+            T_imu = _rigid(v, path, "Tr_imu_to_velo", "Tr_imu_velo")
+        return cls(P, R0, Tr, T_imu, str(path))
 
     @property
     def T_cam0rect_velo(self) -> np.ndarray:
@@ -157,15 +188,21 @@ class KittiLabel:
 
 
 def parse_label_line(line: str, source: str = "label", line_no: int = 0) -> KittiLabel:
+    """One label (or detection) line, checked (:func:`check_label_values`).
+
+    Raises:
+        DataError: ``source:line_no: ...`` for a wrong field count, a non-numeric,
+            non-finite or out-of-range field.
+    """
     parts = line.split()
+    where = f"{source}:{line_no}"
     if len(parts) not in (LABEL_FIELDS, LABEL_FIELDS + 1):
-        raise DataError(
-            f"{source}:{line_no}: {len(parts)} fields, expected 15 (or 16 with a score)"
-        )
+        raise DataError(f"{where}: {len(parts)} fields, expected 15 (or 16 with a score)")
     try:
         nums = [float(x) for x in parts[1:]]
     except ValueError as exc:
-        raise DataError(f"{source}:{line_no}: non-numeric field ({exc})") from None
+        raise DataError(f"{where}: non-numeric field ({exc})") from None
+    check_label_values(nums, where)
     return KittiLabel(
         type=parts[0],
         truncated=nums[0],
@@ -179,14 +216,49 @@ def parse_label_line(line: str, source: str = "label", line_no: int = 0) -> Kitt
     )
 
 
+def check_label_values(nums: list[float], where: str) -> None:
+    """Validate the 14 (15 with a score) numbers of a label line.
+
+    KITTI's "not set" values (DontCare lines, 2-D-only detections) are accepted: truncated
+    and occluded -1, alpha and rotation_y -10, dimensions -1 -1 -1, location -1000 x3.
+    Otherwise: all finite; truncated in [0, 1]; occluded 0, 1, 2 or 3; alpha and rotation_y
+    within +-2 pi; the box ordered (x1 <= x2, y1 <= y2) within +-:data:`MAX_BOX_PX` pixels;
+    dimensions >= 0 and location within +-:data:`MAX_LOCATION_M` metres.
+    """
+    bad = next((k for k, x in enumerate(nums) if not np.isfinite(x)), None)
+    if bad is not None:
+        raise DataError(f"{where}: {LABEL_NAMES[bad]} is {nums[bad]}, expected a finite number")
+    truncated, occluded, alpha = nums[0], nums[1], nums[2]
+    x1, y1, x2, y2 = nums[3:7]
+    dims, loc, rot = nums[7:10], nums[10:13], nums[13]
+    if truncated != -1 and not 0 <= truncated <= 1:
+        raise DataError(f"{where}: truncated {truncated:g}, expected 0..1 (or -1: not set)")
+    if occluded not in (-1, 0, 1, 2, 3):
+        raise DataError(f"{where}: occluded {occluded:g}, expected 0, 1, 2, 3 (or -1: not set)")
+    for name, angle in (("alpha", alpha), ("rotation_y", rot)):
+        if angle != -10 and abs(angle) > 2 * np.pi:
+            raise DataError(f"{where}: {name} {angle:g} rad, expected -pi..pi (or -10: not set)")
+    if max(abs(x1), abs(y1), abs(x2), abs(y2)) > MAX_BOX_PX:
+        raise DataError(f"{where}: box {[x1, y1, x2, y2]} beyond +-{MAX_BOX_PX:g} pixels")
+    if x2 < x1 or y2 < y1:
+        raise DataError(f"{where}: box {[x1, y1, x2, y2]} is not x1 <= x2, y1 <= y2")
+    if dims != [-1.0, -1.0, -1.0] and min(dims) < 0:
+        raise DataError(
+            f"{where}: dimensions {dims} (height, width, length) negative (-1 -1 -1: not set)"
+        )
+    if max(dims) > MAX_LOCATION_M or max(abs(c) for c in loc) > MAX_LOCATION_M:
+        raise DataError(f"{where}: dimensions {dims} or location {loc} beyond {MAX_LOCATION_M:g} m")
+
+
 def read_labels(path: str | os.PathLike) -> list[KittiLabel]:
-    """All label lines of a KITTI ``label_2`` file (DontCare kept)."""
+    """All label lines of a KITTI ``label_2`` file (DontCare kept), each checked by
+    :func:`parse_label_line`; the file by :func:`lidarcam.text_io.read_text` (UTF-8, size,
+    ``max_text_lines``)."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: label file not found")
+    text = read_text(path, "label file")
     return [
         parse_label_line(line, str(path), n)
-        for n, line in enumerate(path.read_text().splitlines(), 1)
+        for n, line in enumerate(text.splitlines(), 1)
         if line.strip()
     ]
 
@@ -244,15 +316,19 @@ class KittiRawCalib:
         day_dir = Path(day_dir)
         cam_path, velo_path = day_dir / "calib_cam_to_cam.txt", day_dir / "calib_velo_to_cam.txt"
         cam, velo = _read_key_values(cam_path), _read_key_values(velo_path)
-        P = {i: _need(cam, cam_path, f"P_rect_0{i}", 12).reshape(3, 4) for i in range(4)}
-        sizes = {
-            i: tuple(int(s) for s in _need(cam, cam_path, f"S_rect_0{i}", 2)) for i in range(4)
-        }
-        R = _need(velo, velo_path, "R", 9).reshape(3, 3)
+        P = {i: _projection(cam, cam_path, f"P_rect_0{i}") for i in range(4)}
+        sizes = {}
+        for i in range(4):
+            size = _need(cam, cam_path, f"S_rect_0{i}", 2)
+            if (size != np.round(size)).any() or size.min() < 1 or size.max() > MAX_IMAGE_SIDE:
+                raise DataError(
+                    f"{_where(cam, cam_path, f'S_rect_0{i}')}: S_rect_0{i} must be a width and "
+                    f"height in whole pixels (1..{MAX_IMAGE_SIDE}), got {size.tolist()}"
+                )
+            sizes[i] = (int(size[0]), int(size[1]))
+        R = _rotation(velo, velo_path, "R")
         T = _need(velo, velo_path, "T", 3)
-        return cls(
-            P, _need(cam, cam_path, "R_rect_00", 9).reshape(3, 3), make_transform(R, T), sizes
-        )
+        return cls(P, _rotation(cam, cam_path, "R_rect_00"), make_transform(R, T), sizes)
 
     @property
     def T_cam0rect_velo(self) -> np.ndarray:

@@ -18,6 +18,9 @@ import numpy as np
 
 from lidarcam.errors import ConfigError, DataError
 
+MAX_INNER_CORNERS = 1000
+MAX_BOARD_SIZE_M = 20.0  # a backing board larger than this is a unit mistake
+
 
 @dataclass(frozen=True)
 class Board:
@@ -36,17 +39,52 @@ class Board:
     pattern_offset_m: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self):
+        values = (*self.inner_corners, self.square_size_m, *self.board_size_m)
+        if len(self.inner_corners) != 2 or len(self.board_size_m) != 2:
+            raise ConfigError("board: inner_corners and board_size_m need two values each")
+        if len(self.pattern_offset_m) != 2:
+            raise ConfigError("board: pattern_offset_m needs two values (width, height)")
+        if not np.isfinite(np.asarray((*values, *self.pattern_offset_m), dtype=float)).all():
+            raise ConfigError(
+                f"board: NaN/inf in inner_corners {self.inner_corners}, square_size_m "
+                f"{self.square_size_m}, board_size_m {self.board_size_m} or pattern_offset_m "
+                f"{self.pattern_offset_m}"
+            )
         nx, ny = self.inner_corners
+        if any(n != int(n) for n in (nx, ny)):
+            raise ConfigError(
+                f"board: inner_corners must be whole numbers, got {self.inner_corners}"
+            )
         if nx < 2 or ny < 2:
             raise ConfigError(f"board: inner_corners must be >= 2 each, got {self.inner_corners}")
+        if max(nx, ny) > MAX_INNER_CORNERS:
+            raise ConfigError(
+                f"board: inner_corners must be <= {MAX_INNER_CORNERS} each, got "
+                f"{self.inner_corners}"
+            )
         if self.square_size_m <= 0 or min(self.board_size_m) <= 0:
             raise ConfigError("board: square_size_m and board_size_m must be positive")
+        if max(self.board_size_m) > MAX_BOARD_SIZE_M:
+            raise ConfigError(
+                f"board: board_size_m {self.board_size_m} beyond {MAX_BOARD_SIZE_M:g} m: "
+                "metres expected"
+            )
         pattern_w, pattern_h = (nx + 1) * self.square_size_m, (ny + 1) * self.square_size_m
         if pattern_w > self.board_size_m[0] + 1e-6 or pattern_h > self.board_size_m[1] + 1e-6:
             raise ConfigError(
                 f"board: the pattern ({pattern_w:.3f} x {pattern_h:.3f} m) does not fit on the "
                 f"board ({self.board_size_m[0]:.3f} x {self.board_size_m[1]:.3f} m); are "
                 "inner_corners given as (width, height)?"
+            )
+        ox, oy = self.pattern_offset_m
+        if (
+            abs(ox) + pattern_w / 2 > self.board_size_m[0] / 2 + 1e-6
+            or abs(oy) + pattern_h / 2 > self.board_size_m[1] / 2 + 1e-6
+        ):
+            raise ConfigError(
+                f"board: pattern_offset_m {self.pattern_offset_m} moves the pattern "
+                f"({pattern_w:.3f} x {pattern_h:.3f} m) off the board "
+                f"({self.board_size_m[0]:.3f} x {self.board_size_m[1]:.3f} m)"
             )
 
     @classmethod
@@ -66,13 +104,27 @@ class Board:
 
     @classmethod
     def from_dict(cls, data: dict) -> Board:
+        """A board from a ``board.yaml`` mapping; ConfigError naming the bad key."""
+        from lidarcam.text_io import yaml_integer, yaml_numbers
+
         missing = [k for k in ("inner_corners", "square_size_m", "board_size_m") if k not in data]
         if missing:
             raise ConfigError(f"missing keys {missing}")
-        nx, ny = (int(v) for v in data["inner_corners"])
-        bw, bh = (float(v) for v in data["board_size_m"])
-        ox, oy = (float(v) for v in data.get("pattern_offset_m", (0.0, 0.0)))
-        return cls((nx, ny), float(data["square_size_m"]), (bw, bh), (ox, oy))
+        try:
+            corners = data["inner_corners"]
+            if not isinstance(corners, list | tuple) or len(corners) != 2:
+                raise ConfigError(f"inner_corners: expected [width, height], got {corners!r}")
+            nx, ny = (
+                yaml_integer(v, "board", "inner_corners", 2, MAX_INNER_CORNERS) for v in corners
+            )
+            bw, bh = yaml_numbers(data["board_size_m"], "board", "board_size_m", size=2)
+            ox, oy = yaml_numbers(
+                data.get("pattern_offset_m", (0.0, 0.0)), "board", "pattern_offset_m", size=2
+            )
+            square = yaml_numbers(data["square_size_m"], "board", "square_size_m", size=1)[0]
+        except DataError as exc:
+            raise ConfigError(str(exc).removeprefix("board: ")) from None
+        return cls((nx, ny), float(square), (float(bw), float(bh)), (float(ox), float(oy)))
 
     def to_dict(self) -> dict:
         return {

@@ -16,6 +16,64 @@ from lidarcam.errors import ConfigError, DataError
 
 PINHOLE_MODELS = ("plumb_bob", "rational_polynomial", "pinhole")
 FISHEYE_MODELS = ("fisheye", "equidistant")
+MAX_IMAGE_SIDE = 1_000_000  # pixels; width x height is bounded by limits().max_image_pixels
+MAX_DISTORTION = 1e4  # |coefficient|: beyond any lens model in use
+
+
+def _image_size(width, height) -> tuple[int, int]:
+    from lidarcam.limits import limits
+
+    size = []
+    for name, value in (("width", width), ("height", height)):
+        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+            raise ConfigError(f"camera {name} must be a number of pixels, got {value!r}")
+        if value != value or value != int(value) or value < 0:
+            raise ConfigError(f"camera {name} must be a whole number of pixels, got {value!r}")
+        size.append(int(value))
+    if size[0] * size[1] > limits().max_image_pixels:
+        raise ConfigError(
+            f"camera image {size[0]}x{size[1]} is larger than the limit "
+            f"(max_image_pixels = {limits().max_image_pixels})"
+        )
+    return size[0], size[1]
+
+
+def _check_against_image(camera: CameraModel, source: str) -> None:
+    """A camera read from a file: focal lengths and principal point plausible for its image
+    (fx, fy up to 100x the image side, a field of view of ~0.6 deg; principal point within
+    one image size of the image)."""
+    K, w, h = camera.K, camera.width, camera.height
+    side = max(w, h)
+    if max(K[0, 0], K[1, 1]) > 100 * side or abs(K[0, 1]) > 100 * side:
+        raise DataError(
+            f"{source}: K: fx {K[0, 0]:g}, fy {K[1, 1]:g} (skew {K[0, 1]:g}) px are implausible "
+            f"for a {w}x{h} image (more than 100x its size)"
+        )
+    if not (-w <= K[0, 2] <= 2 * w and -h <= K[1, 2] <= 2 * h):
+        raise DataError(
+            f"{source}: K: principal point ({K[0, 2]:g}, {K[1, 2]:g}) px is more than one "
+            f"image size outside the {w}x{h} image"
+        )
+
+
+def _check_matrices(K: np.ndarray, D: np.ndarray) -> None:
+    if not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise ConfigError(f"camera matrix K is not valid (fx, fy > 0, finite): {K.tolist()}")
+    if (
+        abs(K[1, 0]) > 1e-9
+        or abs(K[2, 0]) > 1e-12
+        or abs(K[2, 1]) > 1e-12
+        or abs(K[2, 2] - 1) > 1e-9
+    ):
+        raise ConfigError(
+            f"camera matrix K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {K.tolist()}"
+        )
+    if not np.isfinite(D).all():
+        raise ConfigError(f"camera distortion D has NaN/inf: {D.tolist()}")
+    if D.size and np.abs(D).max() > MAX_DISTORTION:
+        raise ConfigError(
+            f"camera distortion D = {D.tolist()}: a coefficient beyond {MAX_DISTORTION:g}"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,23 +94,36 @@ class CameraModel:
     height: int
 
     def __post_init__(self):
-        K = np.asarray(self.K, dtype=np.float64).reshape(3, 3)
-        D = np.asarray(self.D, dtype=np.float64).reshape(-1)
         if self.model not in ("pinhole", "fisheye"):
             raise ConfigError(f"camera model must be 'pinhole' or 'fisheye', got {self.model!r}")
+        try:
+            K = np.asarray(self.K, dtype=np.float64).reshape(3, 3)
+            D = np.asarray(self.D, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"camera K must be 9 numbers and D numbers ({exc})") from None
         if self.model == "fisheye":
+            if D.size not in (0, 4) and not (D.size > 4 and not D[4:].any()):
+                raise ConfigError(
+                    f"fisheye (equidistant) distortion has 4 coefficients k1..k4 (or none), "
+                    f"got {D.size}: {D.tolist()}"
+                )
             D = np.pad(D, (0, max(0, 4 - D.size)))[:4]
         elif D.size not in (0, 4, 5, 8, 12, 14):
             raise ConfigError(
                 f"pinhole distortion needs 4, 5, 8, 12 or 14 coefficients, got {D.size}"
             )
-        if not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise ConfigError(f"camera matrix K is not valid: {K.tolist()}")
+        width, height = _image_size(self.width, self.height)
+        _check_matrices(K, D)
         object.__setattr__(self, "K", K)
         object.__setattr__(self, "D", D)
-        object.__setattr__(self, "width", int(self.width))
-        object.__setattr__(self, "height", int(self.height))
+        object.__setattr__(self, "width", width)
+        object.__setattr__(self, "height", height)
         object.__setattr__(self, "_max_radius", self._valid_radius())
+        if not np.isfinite(self._max_radius) and self.D.any():
+            raise ConfigError(
+                f"camera distortion D = {self.D.tolist()} cannot be inverted over the "
+                f"{width}x{height} image"
+            )
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -64,15 +135,18 @@ class CameraModel:
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> CameraModel:
         """Read ``camera.yaml``: ROS ``camera_info`` keys (``K``/``D`` or ``camera_matrix``/
-        ``distortion_coefficients`` with ``data``), or OpenCV FileStorage YAML."""
-        path = Path(path)
-        if not path.is_file():
-            raise DataError(f"{path}: camera file not found")
-        text = path.read_text(encoding="utf-8", errors="replace")
-        if text.lstrip().startswith("%YAML"):
-            return cls._from_filestorage(path)
+        ``distortion_coefficients`` with ``data``; a ``rostopic echo``/``ros2 topic echo``
+        of a ``camera_info`` message, trailing ``---`` included), or OpenCV FileStorage YAML
+        (``%YAML:1.0``, ``image_width``/``image_height``).
+
+        Raises:
+            DataError: naming the file and the field: a missing or malformed field, K not a
+                camera matrix (fx, fy > 0, last row 0 0 1), D not finite or too large,
+                a size that is not a positive integer, an unknown distortion model.
+        """
         from lidarcam.io import read_yaml
 
+        path = Path(path)
         data = read_yaml(path)
         if not isinstance(data, dict):
             raise DataError(f"{path}: expected a mapping of camera settings")
@@ -80,29 +154,43 @@ class CameraModel:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "camera") -> CameraModel:
+        """A camera from a ``camera_info``-style mapping (see :meth:`from_file`)."""
+        from lidarcam.text_io import yaml_integer, yaml_numbers
+
         def matrix(*keys):
             for key in keys:
                 if key in data:
                     value = data[key]
-                    if isinstance(value, dict):
-                        value = value.get("data")
-                    return np.asarray(value, dtype=np.float64).reshape(-1)
+                    if not isinstance(value, dict):
+                        return yaml_numbers(value, source, key)
+                    numbers = yaml_numbers(value.get("data"), source, f"{key}.data")
+                    if "rows" in value or "cols" in value:  # cross-check the header fields
+                        rows = yaml_integer(value.get("rows"), source, f"{key}.rows", 0, 1000)
+                        cols = yaml_integer(value.get("cols"), source, f"{key}.cols", 0, 1000)
+                        if rows * cols != numbers.size:
+                            raise DataError(
+                                f"{source}: {key}: rows x cols = {rows} x {cols} but "
+                                f"{numbers.size} numbers in data"
+                            )
+                    return numbers
             return None
 
-        try:
-            K = matrix("K", "k", "camera_matrix")
-            D = matrix("D", "d", "distortion_coefficients")
-            if K is None:
-                raise DataError(f"{source}: no camera matrix (expected key K or camera_matrix)")
-            if K.size != 9:
-                raise DataError(f"{source}: K must have 9 numbers, got {K.size}")
-            width = int(data.get("width", data.get("image_width", 0)))
-            height = int(data.get("height", data.get("image_height", 0)))
-        except (TypeError, ValueError) as exc:
-            raise DataError(f"{source}: malformed camera settings ({exc})") from exc
-        if width <= 0 or height <= 0:
-            raise DataError(f"{source}: width/height (or image_width/image_height) missing")
-        name = str(data.get("distortion_model", data.get("model", "plumb_bob"))).lower()
+        K = matrix("K", "k", "camera_matrix")
+        D = matrix("D", "d", "distortion_coefficients")
+        if K is None:
+            raise DataError(f"{source}: no camera matrix (expected key K or camera_matrix)")
+        if K.size != 9:
+            raise DataError(f"{source}: K must have 9 numbers, got {K.size}")
+        size = []
+        for keys in (("width", "image_width"), ("height", "image_height")):
+            key = next((k for k in keys if k in data), None)
+            if key is None:
+                raise DataError(f"{source}: {keys[0]} (or {keys[1]}) missing")
+            size.append(yaml_integer(data[key], source, key, 1, MAX_IMAGE_SIDE))
+        name = data.get("distortion_model", data.get("model", "plumb_bob"))
+        if not isinstance(name, str):
+            raise DataError(f"{source}: distortion_model must be a name, got {name!r}")
+        name = name.strip().lower() or "plumb_bob"
         if name in FISHEYE_MODELS:
             model = "fisheye"
         elif name in PINHOLE_MODELS:
@@ -113,42 +201,18 @@ class CameraModel:
                 f"{PINHOLE_MODELS + FISHEYE_MODELS}"
             )
         try:
-            return cls(K.reshape(3, 3), np.zeros(0) if D is None else D, model, width, height)
+            camera = cls(K.reshape(3, 3), np.zeros(0) if D is None else D, model, *size)
         except ConfigError as exc:
-            raise DataError(f"{source}: {exc}") from exc
-
-    @classmethod
-    def _from_filestorage(cls, path: Path) -> CameraModel:
-        import cv2
-
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-        try:
-            K = fs.getNode("camera_matrix").mat()
-            D = fs.getNode("distortion_coefficients").mat()
-            width = fs.getNode("image_width").real()
-            height = fs.getNode("image_height").real()
-            model = fs.getNode("distortion_model").string() or "plumb_bob"
-        finally:
-            fs.release()
-        if K is None:
-            raise DataError(f"{path}: OpenCV YAML has no camera_matrix")
-        return cls.from_dict(
-            {
-                "K": K.reshape(-1).tolist(),
-                "D": [] if D is None else D.reshape(-1).tolist(),
-                "width": int(width),
-                "height": int(height),
-                "distortion_model": model,
-            },
-            str(path),
-        )
+            raise DataError(f"{source}: {exc}") from None
+        _check_against_image(camera, source)
+        return camera
 
     def to_dict(self) -> dict:
         """ROS ``camera_info``-style mapping (what ``camera.yaml`` holds)."""
         return {
             "width": self.width,
             "height": self.height,
-            "distortion_model": "fisheye"
+            "distortion_model": "equidistant"  # ROS's name; "fisheye" is read too
             if self.model == "fisheye"
             else ("rational_polynomial" if self.D.size >= 8 else "plumb_bob"),
             "K": self.K.reshape(-1).tolist(),

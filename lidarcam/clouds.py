@@ -2,6 +2,9 @@
 
 Every reader returns a :class:`PointCloud`: ``xyz`` (N, 3) float64 metres in the sensor's
 frame, plus every other per-point field of the file (intensity, ring, time, ...) by name.
+The formats' readers are :mod:`lidarcam.pcd`, :mod:`lidarcam.ply` and (here) ``.bin`` /
+``.npy``; each checks sizes against :func:`lidarcam.limits.limits` before it reads or
+allocates and raises :class:`~lidarcam.errors.DataError` naming the file for any bad input.
 """
 
 from __future__ import annotations
@@ -15,6 +18,22 @@ from pathlib import Path
 import numpy as np
 
 from lidarcam.errors import ConfigError, DataError
+from lidarcam.filecheck import check_count, check_file_size, xyz_float64
+from lidarcam.limits import limits
+from lidarcam.lzf import lzf_compress_literal, lzf_decompress
+from lidarcam.pcd import read_pcd
+from lidarcam.ply import read_ply
+
+__all__ = [
+    "CLOUD_SUFFIXES",
+    "PointCloud",
+    "correct_ring_ranges",
+    "lzf_compress_literal",
+    "lzf_decompress",
+    "read_cloud",
+    "write_bin",
+    "write_pcd",
+]
 
 log = logging.getLogger(__name__)
 
@@ -52,13 +71,29 @@ def correct_ring_ranges(cloud: PointCloud, corrections: dict[int, float]) -> Poi
     """A copy of ``cloud`` with each ring's ranges corrected: ``range + corrections[ring]``
     along each point's ray (``ring`` field needed; rings without a correction are left as
     they are). The calibration estimates them (``extrinsics.yaml``,
-    ``lidar_ring_corrections``; see :func:`lidarcam.io.read_ring_corrections`)."""
+    ``lidar_ring_corrections``; see :func:`lidarcam.io.read_ring_corrections`).
+
+    Raises:
+        DataError: no ring field, a ring index below 0 or above ``limits().max_ring``, a
+            non-finite correction.
+    """
+    name = cloud.source or "cloud"
     if "ring" not in cloud.fields:
-        raise DataError(f"{cloud.source or 'cloud'}: no ring field: ring corrections need one")
-    ring = np.asarray(cloud.fields["ring"]).astype(np.int64)
-    table = np.zeros(max(int(ring.max(initial=0)), max(corrections, default=0)) + 1)
+        raise DataError(f"{name}: no ring field: ring corrections need one")
+    ring = np.asarray(cloud.fields["ring"])
+    if ring.size and (
+        not np.all(np.isfinite(ring)) or ring.min() < 0 or ring.max() > limits().max_ring
+    ):
+        raise DataError(
+            f"{name}: ring field holds {ring.min():.12g}..{ring.max():.12g}, expected indices 0.."
+            f"{limits().max_ring} (limit max_ring)"
+        )
+    ring = ring.astype(np.int64)
+    table = np.zeros(int(ring.max(initial=0)) + 1)
     for k, v in corrections.items():
-        if k >= 0:
+        if not np.isfinite(v):
+            raise DataError(f"{name}: ring {k} has a non-finite range correction {v!r}")
+        if 0 <= k < table.size:
             table[k] = v
     xyz = np.asarray(cloud.xyz, dtype=np.float64)
     r = np.linalg.norm(xyz, axis=1)
@@ -95,9 +130,9 @@ def read_cloud(
         raise DataError(f"{path}: point-cloud file not found")
     suffix = path.suffix.lower()
     if suffix == ".pcd":
-        xyz, fields = _read_pcd(path)
+        xyz, fields = read_pcd(path)
     elif suffix == ".ply":
-        xyz, fields = _read_ply(path)
+        xyz, fields = read_ply(path)
     elif suffix == ".bin":
         xyz, fields = _read_bin(path, bin_columns, bin_fields)
     elif suffix == ".npy":
@@ -125,6 +160,11 @@ def _finish(path: Path, xyz: np.ndarray, fields: dict, nonfinite: str) -> PointC
         fields = {k: v[finite] for k, v in fields.items()}
         if xyz.shape[0] == 0:
             raise DataError(f"{path}: every point has NaN/inf coordinates")
+    if not np.any(xyz):
+        raise DataError(
+            f"{path}: all {xyz.shape[0]} points are at the origin (0, 0, 0): a zero-filled "
+            "or sparse file, not a sweep"
+        )
     return PointCloud(np.ascontiguousarray(xyz, dtype=np.float64), fields, str(path))
 
 
@@ -132,199 +172,124 @@ def _finish(path: Path, xyz: np.ndarray, fields: dict, nonfinite: str) -> PointC
 
 
 def _read_bin(path: Path, columns: int, names: tuple[str, ...] | None):
-    size = path.stat().st_size
+    if not isinstance(columns, int | np.integer) or isinstance(columns, bool) or columns < 3:
+        raise ConfigError(f"{path}: bin_columns must be an integer >= 3 (x y z), got {columns!r}")
+    if columns > limits().max_fields:
+        raise ConfigError(
+            f"{path}: bin_columns {columns} exceeds the limit max_fields={limits().max_fields}"
+        )
+    default = ("intensity", "time") + tuple(f"c{i}" for i in range(5, columns + 1))
+    names = tuple(names) if names is not None else default[: columns - 3]
+    if len(names) != columns - 3:
+        raise ConfigError(
+            f"{path}: bin_fields needs {columns - 3} names (bin_columns {columns} minus x y z), "
+            f"got {len(names)}"
+        )
+    if len(set(names)) != len(names) or {"x", "y", "z"} & set(names):
+        raise ConfigError(f"{path}: bin_fields must be distinct names other than x, y, z")
+    size = check_file_size(path, ".bin cloud")
     record = 4 * columns
     if size % record:
         raise DataError(
             f"{path}: size {size} bytes is not a multiple of {record} "
             f"({columns} float32 values per point)"
         )
-    data = np.fromfile(path, dtype="<f4").reshape(-1, columns)
-    default = ("intensity", "time") + tuple(f"c{i}" for i in range(5, columns + 1))
-    names = names if names is not None else default[: columns - 3]
-    if len(names) != columns - 3:
-        raise ConfigError(
-            f"{path}: bin_fields needs {columns - 3} names (bin_columns {columns} minus x y z), "
-            f"got {len(names)}"
+    n = check_count(path, size // record, ".bin points", "max_points")
+    data = np.fromfile(path, dtype="<f4", count=n * columns)
+    if data.size != n * columns:
+        raise DataError(f"{path}: .bin file changed while being read")
+    data = data.reshape(n, columns)
+    fields = {name: data[:, 3 + i].copy() for i, name in enumerate(names)}
+    return xyz_float64(data[:, 0], data[:, 1], data[:, 2]), fields
+
+
+def _npy_header(path: Path, f) -> tuple[tuple[int, ...], bool, np.dtype]:
+    magic = f.read(6)
+    if not magic:
+        raise DataError(f"{path}: empty file, not a .npy array")
+    if magic.startswith(b"PK"):
+        raise DataError(f"{path}: a .npz (zip) archive, not a .npy array: save one array")
+    if magic != b"\x93NUMPY":
+        raise DataError(f"{path}: not a .npy file (no \\x93NUMPY magic)")
+    f.seek(0)
+    try:
+        version = np.lib.format.read_magic(f)
+        reader = (
+            np.lib.format.read_array_header_1_0
+            if version == (1, 0)
+            else np.lib.format.read_array_header_2_0
         )
-    fields = {n: data[:, 3 + i].copy() for i, n in enumerate(names)}
-    return data[:, :3].astype(np.float64), fields
+        shape, fortran, dtype = reader(f, max_header_size=limits().max_header_bytes)
+    except Exception as exc:  # noqa: BLE001 - numpy's header parser raises many kinds
+        reason = (str(exc).strip().splitlines() or [""])[0][:120]
+        raise DataError(f"{path}: corrupt .npy header ({type(exc).__name__}: {reason})") from None
+    return tuple(int(d) for d in shape), bool(fortran), dtype
+
+
+def _npy_columns(path: Path, dtype: np.dtype) -> list[tuple[str, str, int | None]]:
+    """(field name, numpy field, index in a sub-array or None) of a structured dtype."""
+    out = []
+    for name in dtype.names:
+        sub = dtype.fields[name][0]
+        base, shape = sub.base, sub.shape
+        if base.kind not in ("iuf" if name in ("x", "y", "z") else "biuf") or base.names:
+            raise DataError(f"{path}: field {name!r} has type {sub}, expected numbers")
+        if name in ("x", "y", "z") and shape:
+            raise DataError(f"{path}: field {name!r} has shape {shape}, expected one value")
+        count = int(np.prod(shape)) if shape else 0
+        if count == 0 and shape:
+            continue
+        out += (
+            [(name, name, None)]
+            if not shape
+            else [(name if i == 0 else f"{name}_{i}", name, i) for i in range(count)]
+        )
+    return out
 
 
 def _read_npy(path: Path):
-    try:
-        data = np.load(path, allow_pickle=False)
-    except ValueError as exc:
-        raise DataError(f"{path}: not a plain .npy array ({exc})") from exc
-    if data.dtype.names:  # structured array with named fields
-        names = data.dtype.names
-        if not {"x", "y", "z"} <= set(names):
-            raise DataError(f"{path}: structured array without x, y, z fields: {names}")
-        xyz = np.stack([data["x"], data["y"], data["z"]], axis=1).astype(np.float64)
-        return xyz, {n: np.asarray(data[n]) for n in names if n not in "xyz"}
-    if data.ndim != 2 or data.shape[1] < 3:
-        raise DataError(f"{path}: expected an (N, >=3) array, got shape {data.shape}")
+    size = check_file_size(path, ".npy file")
+    with path.open("rb") as f:
+        shape, fortran, dtype = _npy_header(path, f)
+        if dtype.hasobject:
+            raise DataError(f"{path}: .npy of Python objects, expected numbers")
+        if dtype.names:
+            if not {"x", "y", "z"} <= set(dtype.names):
+                raise DataError(f"{path}: structured array without x, y, z fields: {dtype.names}")
+            if len(shape) != 1:
+                raise DataError(f"{path}: structured array of shape {shape}, expected (N,)")
+            columns = _npy_columns(path, dtype)
+            check_count(path, len(columns), ".npy fields", "max_fields")
+        else:
+            if dtype.kind not in "iuf":
+                raise DataError(f"{path}: .npy of {dtype}, expected numbers (int or float)")
+            if len(shape) != 2 or shape[1] < 3:
+                raise DataError(f"{path}: expected an (N, >=3) array, got shape {shape}")
+            check_count(path, shape[1], ".npy columns", "max_fields")
+        n = check_count(path, shape[0], ".npy points", "max_points")
+        count = int(np.prod(shape, dtype=np.int64))
+        need = count * dtype.itemsize
+        if size - f.tell() < need:
+            raise DataError(
+                f"{path}: .npy data has {size - f.tell()} bytes, its header declares {shape} "
+                f"of {dtype} = {need} (file cut short?)"
+            )
+        flat = np.fromfile(f, dtype=dtype, count=count)
+    if flat.size != count:
+        raise DataError(f"{path}: .npy file changed while being read")
+    data = flat.reshape(shape[::-1]).T if fortran else flat.reshape(shape)
+    if dtype.names:
+        xyz = xyz_float64(data["x"], data["y"], data["z"])
+        fields = {
+            out: np.array(data[name] if i is None else data[name].reshape(n, -1)[:, i])
+            for out, name, i in columns
+            if name not in ("x", "y", "z")
+        }
+        return xyz, fields
     fields = {
         ("intensity" if i == 3 else f"c{i + 1}"): data[:, i].copy() for i in range(3, data.shape[1])
     }
-    return data[:, :3].astype(np.float64), fields
-
-
-# ---------------------------------------------------------------- PCD
-
-_PCD_TYPES = {
-    ("F", 4): "f4",
-    ("F", 8): "f8",
-    ("U", 1): "u1",
-    ("U", 2): "u2",
-    ("U", 4): "u4",
-    ("U", 8): "u8",
-    ("I", 1): "i1",
-    ("I", 2): "i2",
-    ("I", 4): "i4",
-    ("I", 8): "i8",
-}
-
-
-def _read_pcd(path: Path):
-    raw = path.read_bytes()
-    header: dict[str, list[str]] = {}
-    offset = 0
-    while True:
-        end = raw.find(b"\n", offset)
-        if end < 0:
-            raise DataError(f"{path}: PCD header has no DATA line")
-        line = raw[offset:end].decode("ascii", errors="replace").strip()
-        offset = end + 1
-        if not line or line.startswith("#"):
-            continue
-        key, *values = line.split()
-        header[key.upper()] = values
-        if key.upper() == "DATA":
-            break
-    try:
-        names = header["FIELDS"]
-        sizes = [int(s) for s in header["SIZE"]]
-        types = header["TYPE"]
-        counts = [int(c) for c in header.get("COUNT", ["1"] * len(names))]
-        n_points = (
-            int(header["POINTS"][0])
-            if "POINTS" in header
-            else (int(header["WIDTH"][0]) * int(header["HEIGHT"][0]))
-        )
-        kind = header["DATA"][0].lower()
-    except (KeyError, ValueError, IndexError) as exc:
-        raise DataError(f"{path}: malformed PCD header ({exc!r})") from exc
-    if not (len(names) == len(sizes) == len(types) == len(counts)):
-        raise DataError(f"{path}: PCD header FIELDS/SIZE/TYPE/COUNT lengths differ")
-    if not {"x", "y", "z"} <= set(names):
-        raise DataError(f"{path}: PCD has no x, y, z fields (fields: {names})")
-    try:
-        dtypes = [np.dtype("<" + _PCD_TYPES[(t.upper(), s)]) for t, s in zip(types, sizes)]
-    except KeyError as exc:
-        raise DataError(f"{path}: unsupported PCD field type/size {exc}") from exc
-    # Split multi-count fields into name, name_1, ...; skip padding fields named "_".
-    columns: list[tuple[str, np.dtype]] = []
-    for name, dt, count in zip(names, dtypes, counts):
-        for i in range(count):
-            columns.append((name if i == 0 else f"{name}_{i}", dt))
-    body = raw[offset:]
-    if kind == "ascii":
-        arrays = _pcd_ascii(path, body, columns, n_points)
-    elif kind == "binary":
-        dtype = np.dtype([(f"f{i}", dt) for i, (_, dt) in enumerate(columns)])
-        need = dtype.itemsize * n_points
-        if len(body) < need:
-            raise DataError(
-                f"{path}: binary PCD body has {len(body)} bytes, header promises {need}"
-            )
-        rec = np.frombuffer(body[:need], dtype=dtype)
-        arrays = [rec[f"f{i}"].copy() for i in range(len(columns))]
-    elif kind == "binary_compressed":
-        arrays = _pcd_compressed(path, body, columns, n_points)
-    else:
-        raise DataError(f"{path}: unknown PCD DATA kind {kind!r}")
-    by_name = {name: arr for (name, _), arr in zip(columns, arrays) if name != "_"}
-    xyz = np.stack([by_name.pop("x"), by_name.pop("y"), by_name.pop("z")], axis=1)
-    return xyz.astype(np.float64), by_name
-
-
-def _pcd_ascii(path: Path, body: bytes, columns, n_points: int):
-    text = body.decode("ascii", errors="replace").split()
-    n_cols = len(columns)
-    if len(text) < n_points * n_cols:
-        raise DataError(
-            f"{path}: ascii PCD has {len(text)} values, header promises "
-            f"{n_points} points x {n_cols} fields"
-        )
-    try:
-        table = np.array(text[: n_points * n_cols], dtype=np.float64).reshape(n_points, n_cols)
-    except ValueError as exc:
-        raise DataError(f"{path}: non-numeric value in ascii PCD body ({exc})") from exc
-    return [table[:, i].astype(dt) for i, (_, dt) in enumerate(columns)]
-
-
-def _pcd_compressed(path: Path, body: bytes, columns, n_points: int):
-    if len(body) < 8:
-        raise DataError(f"{path}: binary_compressed PCD body is truncated")
-    compressed_size, raw_size = struct.unpack("<II", body[:8])
-    data = lzf_decompress(body[8 : 8 + compressed_size], raw_size)
-    if len(data) != raw_size:
-        raise DataError(f"{path}: LZF data decompressed to {len(data)} bytes, expected {raw_size}")
-    need = sum(dt.itemsize for _, dt in columns) * n_points
-    if need > len(data):
-        raise DataError(
-            f"{path}: binary_compressed PCD holds {len(data)} bytes, the header promises {need}"
-        )
-    arrays, pos = [], 0
-    for _, dt in columns:  # column-major: all values of one field, then the next
-        n_bytes = dt.itemsize * n_points
-        arrays.append(np.frombuffer(data[pos : pos + n_bytes], dtype=dt).copy())
-        pos += n_bytes
-    return arrays
-
-
-def lzf_decompress(data: bytes, expected_size: int) -> bytes:
-    """Decompress LZF (liblzf) data, as used by PCD ``binary_compressed``."""
-    out = bytearray(expected_size)
-    i_in, i_out, n_in = 0, 0, len(data)
-    try:
-        while i_in < n_in:
-            ctrl = data[i_in]
-            i_in += 1
-            if ctrl < 32:  # literal run of ctrl + 1 bytes
-                length = ctrl + 1
-                out[i_out : i_out + length] = data[i_in : i_in + length]
-                i_in += length
-                i_out += length
-            else:  # back reference
-                length = ctrl >> 5
-                ref = i_out - ((ctrl & 0x1F) << 8) - 1
-                if length == 7:
-                    length += data[i_in]
-                    i_in += 1
-                ref -= data[i_in]
-                i_in += 1
-                length += 2
-                if ref < 0:
-                    raise DataError("corrupt LZF stream (back reference before start)")
-                for _ in range(length):  # may overlap, so byte by byte
-                    out[i_out] = out[ref]
-                    i_out += 1
-                    ref += 1
-    except IndexError as exc:
-        raise DataError("corrupt or truncated LZF stream") from exc
-    return bytes(out[:i_out])
-
-
-def lzf_compress_literal(data: bytes) -> bytes:
-    """A valid (uncompressed, literal-only) LZF stream of ``data``; for writing PCDs."""
-    out = bytearray()
-    for start in range(0, len(data), 32):
-        chunk = data[start : start + 32]
-        out.append(len(chunk) - 1)
-        out += chunk
-    return bytes(out)
+    return xyz_float64(data[:, 0], data[:, 1], data[:, 2]), fields
 
 
 def write_pcd(path: str | os.PathLike, cloud: PointCloud, data: str = "binary") -> Path:
@@ -383,84 +348,3 @@ def write_bin(path: str | os.PathLike, cloud: PointCloud, extra: tuple[str, ...]
     with atomic_path(path) as tmp:
         data.tofile(tmp)
     return path
-
-
-# ---------------------------------------------------------------- PLY
-
-_PLY_TYPES = {
-    "char": "i1",
-    "int8": "i1",
-    "uchar": "u1",
-    "uint8": "u1",
-    "short": "i2",
-    "int16": "i2",
-    "ushort": "u2",
-    "uint16": "u2",
-    "int": "i4",
-    "int32": "i4",
-    "uint": "u4",
-    "uint32": "u4",
-    "float": "f4",
-    "float32": "f4",
-    "double": "f8",
-    "float64": "f8",
-}
-
-
-def _read_ply(path: Path):
-    raw = path.read_bytes()
-    end = raw.find(b"end_header")
-    if not raw.startswith(b"ply") or end < 0:
-        raise DataError(f"{path}: not a PLY file (no 'ply' magic or no end_header)")
-    header = raw[:end].decode("ascii", errors="replace").splitlines()
-    body_start = raw.find(b"\n", end) + 1
-    fmt, elements, current = None, [], None
-    for line in header[1:]:
-        parts = line.split()
-        if not parts or parts[0] in ("comment", "obj_info"):
-            continue
-        if parts[0] == "format":
-            fmt = parts[1]
-        elif parts[0] == "element":
-            current = (parts[1], int(parts[2]), [])
-            elements.append(current)
-        elif parts[0] == "property":
-            if current is None:
-                raise DataError(f"{path}: PLY property before any element")
-            if parts[1] == "list":
-                current[2].append((parts[4], None))
-            else:
-                if parts[1] not in _PLY_TYPES:
-                    raise DataError(f"{path}: unknown PLY property type {parts[1]!r}")
-                current[2].append((parts[2], _PLY_TYPES[parts[1]]))
-    if not elements or elements[0][0] != "vertex":
-        raise DataError(f"{path}: PLY has no leading 'vertex' element")
-    _, n_vertex, props = elements[0]
-    if any(dt is None for _, dt in props):
-        raise DataError(f"{path}: list properties on PLY vertices are not supported")
-    names = [n for n, _ in props]
-    if not {"x", "y", "z"} <= set(names):
-        raise DataError(f"{path}: PLY vertices have no x, y, z (properties: {names})")
-    if fmt == "ascii":
-        lines = raw[body_start:].decode("ascii", errors="replace").splitlines()[:n_vertex]
-        try:
-            table = np.array([ln.split()[: len(props)] for ln in lines], dtype=np.float64)
-        except ValueError as exc:
-            raise DataError(f"{path}: malformed ascii PLY vertex rows ({exc})") from exc
-        if table.shape != (n_vertex, len(props)):
-            raise DataError(
-                f"{path}: ascii PLY has {table.shape[0]} vertex rows, header promises {n_vertex}"
-            )
-        cols = {n: table[:, i].astype(dt) for i, (n, dt) in enumerate(props)}
-    elif fmt in ("binary_little_endian", "binary_big_endian"):
-        order = "<" if fmt == "binary_little_endian" else ">"
-        dtype = np.dtype([(n, order + dt) for n, dt in props])
-        need = dtype.itemsize * n_vertex
-        if len(raw) - body_start < need:
-            raise DataError(f"{path}: binary PLY body is shorter than the header promises")
-        rec = np.frombuffer(raw[body_start : body_start + need], dtype=dtype)
-        cols = {n: rec[n].astype(rec[n].dtype.newbyteorder("=")) for n in names}
-    else:
-        raise DataError(f"{path}: unknown PLY format {fmt!r}")
-    xyz = np.stack([cols.pop("x"), cols.pop("y"), cols.pop("z")], axis=1).astype(np.float64)
-    return xyz, cols

@@ -1,6 +1,9 @@
 """File helpers shared by every part: atomic writes, YAML/JSON, images.
 
-Point clouds have their own module, :mod:`lidarcam.clouds`.
+Point clouds have their own module, :mod:`lidarcam.clouds`. The text inputs are read
+through one validation layer, :mod:`lidarcam.text_io` (sizes, UTF-8, numbers); YAML in
+:mod:`lidarcam.yaml_io` and the extrinsics files in :mod:`lidarcam.extrinsics_io`, whose
+readers are re-exported here (``from lidarcam.io import read_yaml, read_extrinsics``).
 """
 
 from __future__ import annotations
@@ -18,6 +21,9 @@ from typing import Any
 import numpy as np
 
 from lidarcam.errors import DataError
+from lidarcam.extrinsics_io import read_extrinsics, read_ring_corrections  # noqa: F401
+from lidarcam.text_io import read_text
+from lidarcam.yaml_io import read_yaml  # noqa: F401
 
 log = logging.getLogger(__name__)
 
@@ -85,13 +91,18 @@ def write_json(path: PathLike, obj: Any) -> Path:
 
 
 def read_json(path: PathLike) -> Any:
+    """Read a JSON file (checked like every text input: size, UTF-8; see
+    :mod:`lidarcam.text_io`). Raises DataError naming the file, line and column."""
     path = Path(path)
+    text = read_text(path, "file")
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise DataError(f"{path}: file not found") from exc
+        return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise DataError(f"{path}: not valid JSON ({exc})") from exc
+        raise DataError(
+            f"{path}: not valid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}"
+        ) from None
+    except RecursionError:
+        raise DataError(f"{path}: JSON nested too deeply to read") from None
 
 
 def write_yaml(path: PathLike, obj: Any) -> Path:
@@ -102,36 +113,34 @@ def write_yaml(path: PathLike, obj: Any) -> Path:
     return write_text_atomic(path, text)
 
 
-def read_yaml(path: PathLike) -> Any:
-    """Read a YAML file (plain YAML; OpenCV ``%YAML:1.0`` headers are tolerated)."""
-    import yaml
-
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError as exc:
-        raise DataError(f"{path}: file not found") from exc
-    if text.startswith("%YAML:1.0"):
-        raise DataError(f"{path}: OpenCV FileStorage YAML, read it with cv2.FileStorage")
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise DataError(f"{path}: not valid YAML ({exc})") from exc
-
-
 def read_image(path: PathLike, flags: int | None = None) -> np.ndarray:
     """Read an image as a uint8 BGR array (H, W, 3), or as ``cv2.imread`` ``flags`` say.
 
-    Raises DataError naming the file when it is missing or cannot be decoded.
+    Raises DataError naming the file when it is missing, larger than the limits
+    (``max_file_bytes``, ``max_image_pixels``, checked from the header before decoding), cut
+    short (:func:`lidarcam.images.check_image_bytes`) or cannot be decoded.
     """
     import cv2
+
+    from lidarcam.filecheck import check_count, check_file_size
+    from lidarcam.images import check_image_bytes
 
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: image file not found")
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR if flags is None else flags)
+    check_file_size(path, "image file")
+    data = path.read_bytes()
+    check_image_bytes(path, data)
+    try:
+        image = cv2.imdecode(
+            np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR if flags is None else flags
+        )
+    except cv2.error as exc:
+        message = str(exc).strip().splitlines()[-1] if str(exc).strip() else "cv2.error"
+        raise DataError(f"{path}: cannot decode image ({message[:200]})") from None
     if image is None or image.size == 0:
         raise DataError(f"{path}: cannot decode image (not an image file, or corrupt)")
+    check_count(path, image.shape[0] * image.shape[1], "decoded image pixels", "max_image_pixels")
     return image
 
 
@@ -155,61 +164,3 @@ def save_figure(fig: Any, path: PathLike, dpi: int = 110) -> Path:
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
     return path
-
-
-def read_ring_corrections(path: PathLike) -> dict[int, float] | None:
-    """The LiDAR's per-ring range corrections from ``extrinsics.yaml``
-    (``lidar_ring_corrections``: ``ring`` and ``correction_m`` lists, written by ``lidarcam
-    calibrate``), as {ring: metres to add to its ranges}; None when the file has none (or is
-    a KITTI text file)."""
-    path = Path(path)
-    if path.suffix == ".txt" or not path.is_file():
-        return None
-    data = read_yaml(path)
-    doc = data.get("lidar_ring_corrections") if isinstance(data, dict) else None
-    if not doc:
-        return None
-    try:
-        rings = [int(r) for r in doc["ring"]]
-        values = [float(v) for v in doc["correction_m"]]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise DataError(
-            f"{path}: lidar_ring_corrections needs 'ring' and 'correction_m' lists"
-        ) from exc
-    if len(rings) != len(values):
-        raise DataError(f"{path}: lidar_ring_corrections: {len(rings)} rings, {len(values)} values")
-    return dict(zip(rings, values))
-
-
-def read_extrinsics(path: PathLike) -> np.ndarray:
-    """``T_cam_lidar`` (4, 4) from ``extrinsics.yaml`` (key ``T_cam_lidar``) or from a KITTI
-    ``calib_velo_to_cam.txt`` (``R:`` and ``T:`` lines)."""
-    from lidarcam.geometry import check_transform
-
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: extrinsics file not found")
-    if path.suffix == ".txt":
-        values = {}
-        for line in path.read_text().splitlines():
-            key, _, rest = line.partition(":")
-            values[key.strip()] = rest.split()
-        try:
-            R = np.array(values["R"], dtype=np.float64).reshape(3, 3)
-            t = np.array(values["T"], dtype=np.float64).reshape(3)
-        except (KeyError, ValueError) as exc:
-            raise DataError(f"{path}: expected KITTI 'R:' (9 numbers) and 'T:' (3) lines") from exc
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, t
-    else:
-        data = read_yaml(path)
-        if not isinstance(data, dict) or "T_cam_lidar" not in data:
-            raise DataError(f"{path}: no T_cam_lidar key (4 rows of 4 numbers)")
-        try:
-            T = np.array(data["T_cam_lidar"], dtype=np.float64).reshape(4, 4)
-        except ValueError as exc:
-            raise DataError(f"{path}: T_cam_lidar must be 4 rows of 4 numbers") from exc
-    try:
-        return check_transform(T, f"{path}: T_cam_lidar", tol=1e-4)
-    except DataError as exc:
-        raise DataError(str(exc)) from None

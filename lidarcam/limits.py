@@ -36,6 +36,7 @@ class Limits:
         max_yaml_depth: nesting depth of a YAML document.
         max_yaml_nodes: nodes of a YAML document once aliases are expanded.
         max_decompressed_bytes: output of one decompression (PCD binary_compressed, ...).
+        max_header_bytes: header of a binary file (PCD, PLY, .npy) read before its data.
         max_ring: largest ring (laser) index a cloud or a correction table may name.
         max_ring_correction_m: largest |per-ring range correction| accepted (metres).
     """
@@ -45,11 +46,12 @@ class Limits:
     max_fields: int = 64
     max_image_pixels: int = 200_000_000
     max_text_bytes: int = 64 * 1024**2
-    max_text_lines: int = 1_000_000
+    max_text_lines: int = 500_000
     max_columns: int = 1_000
     max_yaml_depth: int = 100
     max_yaml_nodes: int = 1_000_000
     max_decompressed_bytes: int = 4 * 1024**3
+    max_header_bytes: int = 1024**2
     max_ring: int = 1_023
     max_ring_correction_m: float = 1.0
 

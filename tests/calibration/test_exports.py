@@ -49,5 +49,43 @@ def test_write_extrinsics_with_and_without_exports(tmp_path):
     assert [p.name for p in paths] == [
         "extrinsics.yaml",
         "calib_velo_to_cam.txt",
+        "calib_Tr_velo_to_cam.txt",
         "static_transform_publisher.txt",
     ]
+
+
+def test_kitti_exports_read_back_and_calib_time_is_a_date(tmp_path):
+    import re
+    from datetime import datetime
+
+    from lidarcam.calibration.exports import kitti_calib_time
+    from lidarcam.io import read_extrinsics
+
+    paths = write_extrinsics(tmp_path, T, COV, {}, export_kitti=True)
+    raw, obj = tmp_path / "calib_velo_to_cam.txt", tmp_path / "calib_Tr_velo_to_cam.txt"
+    assert raw in paths and obj in paths
+    assert np.allclose(read_extrinsics(raw), T, atol=1e-6)
+    assert np.allclose(read_extrinsics(obj), T, atol=1e-6)
+    assert obj.read_text().startswith("Tr_velo_to_cam: ") and len(obj.read_text().split()) == 13
+    stamp = raw.read_text().splitlines()[0].removeprefix("calib_time: ")
+    assert re.fullmatch(r"\d\d-[A-Z][a-z]{2}-\d{4} \d\d:\d\d:\d\d", stamp)
+    assert kitti_calib_time(datetime(2012, 3, 15, 11, 37, 16)) == "15-Mar-2012 11:37:16"
+
+
+def test_frame_names_settable_and_checked(tmp_path):
+    import pytest
+
+    from lidarcam.errors import ConfigError
+
+    paths = write_extrinsics(
+        tmp_path, T, COV, {}, export_ros=True, parent_frame="velodyne",
+        child_frame="camera_color_optical_frame",
+    )  # fmt: skip
+    text = paths[-1].read_text()
+    assert "velodyne camera_color_optical_frame" in text
+    assert "--frame-id velodyne --child-frame-id camera_color_optical_frame" in text
+    with pytest.raises(ConfigError, match="child_frame must be a ROS frame id"):
+        write_extrinsics(tmp_path / "x", T, COV, {}, export_ros=True, child_frame="my cam")
+    assert not (tmp_path / "x").exists()  # refused before anything was written
+    with pytest.raises(ConfigError, match="parent_frame must be a ROS frame id"):
+        ros_static_transform_lines(T, "/lidar", "cam")

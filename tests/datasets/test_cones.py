@@ -238,3 +238,45 @@ def test_name_column_anywhere_and_generated_names(tmp_path):
     assert r.records.cone.tolist() == ["a"]
     r = read_cone_table(write(tmp_path, "True Distance,Cam Distance\n2,2.1\n3,3.2\n", "t.csv"))
     assert r.records.cone.tolist() == ["line 2", "line 3"]
+
+
+# ------------------------------------------------------------- issue 14: hostile tables
+
+
+def test_nul_and_invisible_characters_in_a_header_are_refused(tmp_path):
+    path = tmp_path / "nul.tsv"
+    path.write_bytes(b"Cone\tTrue Distance\tLi\x00DAR Distance\nc1\t5\t5.1\n")
+    with pytest.raises(DataError, match=r"nul\.tsv: NUL byte at offset 21 \(line 1, column 22\)"):
+        read_cone_table(path)
+    path.write_text("Cone\tTrue Distance\tLi\u200bDAR Distance\nc1\t5\t5.1\n", encoding="utf-8")
+    with pytest.raises(
+        DataError, match=r"nul\.tsv: line 1, character 22: control or invisible .*U\+200B"
+    ):
+        read_cone_table(path)
+    path.write_text("Cone\tTrue Distance\tLiDAR Distance\nc\x1b[31m\t5\t5.1\n", encoding="utf-8")
+    with pytest.raises(
+        DataError, match=r"nul\.tsv: line 2, character 2: control or invisible .*U\+001B"
+    ):
+        read_cone_table(path)
+
+
+def test_many_columns_bounded_and_linear(tmp_path, monkeypatch):
+    import time
+
+    from lidarcam import limits as lim
+
+    monkeypatch.setattr(lim, "_CURRENT", None)
+    n = 20_000
+    header = "\t".join(["cone", "True Distance"] + [f"S{i} Distance" for i in range(n)])
+    path = write(tmp_path, header + "\n" + "\t".join(["c1", "5"] + ["5.1"] * n) + "\n")
+    with pytest.raises(DataError, match=r"table\.tsv: line 1: 20002 columns, more than the limit"):
+        read_cone_table(path)
+    lim.set_limits(max_columns=50_000)
+    t0 = time.perf_counter()
+    assert len(read_cone_table(path).records) == n
+    long_header = write(
+        tmp_path, "True" + "_" * 20_000 + "Distance\tLiDAR Distance\n5\t5.1\n", "u.tsv"
+    )
+    assert len(read_cone_table(long_header).records) == 1  # no backtracking on the header
+    assert time.perf_counter() - t0 < 10  # ~0.5 s; quadratic was minutes
+    monkeypatch.setattr(lim, "_CURRENT", None)

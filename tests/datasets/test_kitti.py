@@ -68,7 +68,7 @@ def test_calib_missing_key(tmp_path, sample_kitti):
     with pytest.raises(DataError, match=r"c\.txt: missing key 'Tr_velo_to_cam'"):
         KittiCalib.from_file(tmp_path / "c.txt")
     (tmp_path / "d.txt").write_text(text.replace("P2: ", "P2: 1 "))
-    with pytest.raises(DataError, match=r"d\.txt: P2 has 13 numbers, expected 12"):
+    with pytest.raises(DataError, match=r"d\.txt:3: P2 has 13 numbers, expected 12"):
         KittiCalib.from_file(tmp_path / "d.txt")
 
 
@@ -120,3 +120,75 @@ def test_full_raw_drive_through_pykitti(tmp_path):
     np.testing.assert_allclose(data.calib.T_cam2_velo, ours.T_cam_velo(2), atol=5e-3)
     with pytest.raises(DataError, match="drive_0002_sync: KITTI raw drive folder not found"):
         load_raw_drive(tmp_path, "2011_09_26", "0002")
+
+
+# ------------------------------------------------------------- issue 14: bad KITTI input
+
+LINE = "Car 0.00 0 -1.59 589.01 187.21 668.42 253.27 1.36 1.69 3.38 0.35 1.73 17.14 -1.57"
+
+
+def _replace(field: int, value: str) -> str:
+    parts = LINE.split()
+    parts[field] = value
+    return " ".join(parts) + "\n"
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        (2, "nan", r"l\.txt:1: occluded is nan, expected a finite number"),
+        (2, "inf", r"l\.txt:1: occluded is inf"),
+        (2, "2.5", r"l\.txt:1: occluded 2\.5, expected 0, 1, 2, 3"),
+        (12, "nan", r"l\.txt:1: location y is nan"),
+        (9, "inf", r"l\.txt:1: width is inf"),
+        (14, "-inf", r"l\.txt:1: rotation_y is -inf"),
+        (8, "-1.5", r"l\.txt:1: dimensions \[-1\.5, 1\.69, 3\.38\] .* negative"),
+        (1, "1.5", r"l\.txt:1: truncated 1\.5, expected 0\.\.1"),
+        (6, "1e30", r"l\.txt:1: box \[589\.01, 187\.21, 1e\+30, 253\.27\] beyond"),
+        (6, "500", r"l\.txt:1: box .* is not x1 <= x2"),
+        (14, "7", r"l\.txt:1: rotation_y 7 rad"),
+    ],
+)
+def test_bad_label_values_are_named(tmp_path, field, value, message):
+    (tmp_path / "l.txt").write_text(_replace(field, value))
+    with pytest.raises(DataError, match=message):
+        read_labels(tmp_path / "l.txt")
+
+
+def test_label_files_decoding_dontcare_and_size(tmp_path):
+    dontcare = "DontCare -1 -1 -10 503.89 169.71 590.61 190.13 -1 -1 -1 -1000 -1000 -1000 -10"
+    (tmp_path / "ok.txt").write_text(f"{LINE}\r\n{dontcare}\r\n")
+    assert [lab.type for lab in read_labels(tmp_path / "ok.txt")] == ["Car", "DontCare"]
+    (tmp_path / "bin.txt").write_bytes(LINE.encode() + b"\n\xc3(\n")
+    with pytest.raises(
+        DataError, match=r"bin\.txt: not UTF-8 text: byte 0xc3 at offset 82 \(line 2"
+    ):
+        read_labels(tmp_path / "bin.txt")
+    (tmp_path / "many.txt").write_text((LINE + "\n") * 10_000)
+    assert len(read_labels(tmp_path / "many.txt")) == 10_000  # ~0.2 s
+    (tmp_path / "huge.txt").write_text("\n" * 500_001)
+    with pytest.raises(DataError, match=r"huge\.txt: 500001 lines, more than the limit"):
+        read_labels(tmp_path / "huge.txt")
+
+
+def test_singular_or_unrectified_p2_is_named(tmp_path, sample_kitti):
+    text = (sample_kitti / "calib" / "000134.txt").read_text()
+    lines = text.splitlines()
+    p2 = next(k for k, line in enumerate(lines) if line.startswith("P2:"))
+    lines[p2] = "P2: " + " ".join(["0"] * 12)
+    (tmp_path / "s.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError, match=r"s\.txt:3: P2 is not a rectified projection matrix"):
+        KittiCalib.from_file(tmp_path / "s.txt")
+    lines[p2] = "P2: 700 0 600 0 0 700 180 0 0 0 0 0"  # K[2][2] = 0: singular
+    (tmp_path / "s.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError, match=r"s\.txt:3: P2 is not a rectified"):
+        KittiCalib.from_file(tmp_path / "s.txt")
+    (tmp_path / "r.txt").write_text(text.replace("R0_rect: 9.999", "R0_rect: 2.999"))
+    with pytest.raises(DataError, match=r"r\.txt:5: R0_rect: not a rotation"):
+        KittiCalib.from_file(tmp_path / "r.txt")
+    (tmp_path / "n.txt").write_text(text.replace("P3: 7.070493000000e+02", "P3: nan"))
+    with pytest.raises(DataError, match=r"n\.txt:4: P3: 'nan' is not a finite number"):
+        KittiCalib.from_file(tmp_path / "n.txt")
+    (tmp_path / "d.txt").write_text(text + text.splitlines()[0] + "\n")
+    with pytest.raises(DataError, match=r"d\.txt:9: key 'P0' repeats line 1"):
+        KittiCalib.from_file(tmp_path / "d.txt")

@@ -77,3 +77,34 @@ def test_box_sdf_gradient_matches_finite_differences(rng):
         axis=1,
     )
     assert np.allclose(box_sdf_gradient(q, half), numeric, atol=1e-5)
+
+
+# ------------------------------------------------------------- issue 14: bad board.yaml
+
+GOOD = "inner_corners: [5, 7]\nsquare_size_m: 0.095\nboard_size_m: [0.61, 0.85]\n"
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (GOOD.replace("0.095", ".nan"), r"nan\.yaml: square_size_m: nan is not a finite number"),
+        (GOOD + "pattern_offset_m: [.nan, 0]\n", r"nan\.yaml: pattern_offset_m: nan is not a"),
+        (GOOD + "pattern_offset_m: [100, 0]\n", r"nan\.yaml: .*pattern_offset_m .* off the board"),
+        (GOOD.replace("[5, 7]", "[5.5, 7]"), r"nan\.yaml: inner_corners: 5\.5 is not an integer"),
+        (GOOD.replace("[5, 7]", "[5, 7, 2]"), r"nan\.yaml: inner_corners: expected \[width, h"),
+        (GOOD.replace("[0.61, 0.85]", "[61, 85]"), r"nan\.yaml: .*board_size_m .* metres expected"),
+        (GOOD.replace("0.095", "true"), r"nan\.yaml: square_size_m: expected numbers, found bool"),
+    ],
+)
+def test_bad_board_values_are_named(tmp_path, text, message):
+    path = tmp_path / "nan.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        Board.from_file(path)
+
+
+def test_board_fractional_corners_refused_directly():
+    with pytest.raises(ConfigError, match="inner_corners must be whole numbers"):
+        Board((5.5, 7), 0.095, (0.61, 0.85))
+    with pytest.raises(ConfigError, match="NaN/inf"):
+        Board((5, 7), 0.095, (0.61, 0.85), (float("nan"), 0.0))

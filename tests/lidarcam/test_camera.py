@@ -84,3 +84,110 @@ def test_image_size_mismatch_is_named():
     cam = CameraModel.from_dict(PINHOLE)
     with pytest.raises(DataError, match=r"img\.png: image is 640x480 but the camera"):
         cam.check_image(np.zeros((480, 640, 3), np.uint8), "img.png")
+
+
+# ------------------------------------------------------------- issue 14: bad camera.yaml
+
+
+def _camera_yaml(tmp_path, name, **changes):
+    from lidarcam.io import write_yaml
+
+    return write_yaml(tmp_path / name, {**FISHEYE, **changes})
+
+
+@pytest.mark.parametrize("bad", [".nan", ".inf", "-.inf"])
+def test_nonfinite_distortion_is_named(tmp_path, bad):
+    path = tmp_path / "d.yaml"
+    path.write_text(
+        f"width: 640\nheight: 480\nK: [500, 0, 320, 0, 500, 240, 0, 0, 1]\nD: [{bad}]\n"
+    )
+    with pytest.raises(DataError, match=r"d\.yaml: D: .* is not a finite number"):
+        CameraModel.from_file(path)
+
+
+def test_huge_distortion_and_7_value_fisheye(tmp_path):
+    with pytest.raises(DataError, match=r"big\.yaml: camera distortion D = .*beyond 10000"):
+        CameraModel.from_file(_camera_yaml(tmp_path, "big.yaml", D=[1e30, 0, 0, 0]))
+    seven = _camera_yaml(tmp_path, "seven.yaml", D=[-0.05, -0.07, 0.09, -0.05, 0.1, 0.2, 0.3])
+    with pytest.raises(DataError, match=r"seven\.yaml: fisheye \(equidistant\) distortion has 4"):
+        CameraModel.from_file(seven)
+    padded = _camera_yaml(tmp_path, "pad.yaml", D=[-0.05, -0.07, 0.09, -0.05, 0.0])
+    assert CameraModel.from_file(padded).D.tolist() == [-0.05, -0.07, 0.09, -0.05]
+
+
+def test_k22_zero_and_fractional_width(tmp_path):
+    K = list(FISHEYE["K"])
+    K[8] = 0
+    with pytest.raises(DataError, match=r"k22\.yaml: camera matrix K must be \[\[fx, s, cx\]"):
+        CameraModel.from_file(_camera_yaml(tmp_path, "k22.yaml", K=K))
+    with pytest.raises(DataError, match=r"w\.yaml: width: 1224\.7 is not an integer"):
+        CameraModel.from_file(_camera_yaml(tmp_path, "w.yaml", width=1224.7))
+    with pytest.raises(DataError, match=r"h\.yaml: height \(or image_height\) missing"):
+        _missing_height(tmp_path)
+    with pytest.raises(DataError, match=r"s\.yaml: K: expected numbers, found dict"):
+        CameraModel.from_file(_camera_yaml(tmp_path, "s.yaml", K=[{"a": 1}] * 9))
+
+
+def _missing_height(tmp_path):
+    from lidarcam.io import write_yaml
+
+    data = {k: v for k, v in FISHEYE.items() if k != "height"}
+    CameraModel.from_file(write_yaml(tmp_path / "h.yaml", data))
+
+
+def test_equidistant_written_for_fisheye_and_both_names_read(tmp_path):
+    cam = CameraModel.from_dict(FISHEYE)
+    assert cam.to_dict()["distortion_model"] == "equidistant"
+    again = CameraModel.from_file(_camera_yaml(tmp_path, "eq.yaml", **cam.to_dict()))
+    assert again.is_fisheye and np.allclose(again.D, cam.D)
+    assert CameraModel.from_dict({**FISHEYE, "distortion_model": "fisheye"}).is_fisheye
+
+
+def test_ros2_camera_info_echo_and_opencv_filestorage(tmp_path):
+    echo = tmp_path / "echo.yaml"
+    echo.write_text(
+        "header:\n  stamp:\n    sec: 1\n    nanosec: 2\n  frame_id: camera\nheight: 480\n"
+        "width: 640\ndistortion_model: plumb_bob\nd:\n- -0.1\n- 0.01\n- 0.0\n- 0.0\n- 0.0\n"
+        "k:\n- 500.0\n- 0.0\n- 320.0\n- 0.0\n- 500.0\n- 240.0\n- 0.0\n- 0.0\n- 1.0\n"
+        "r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]\nbinning_x: 0\n"
+        "roi:\n  x_offset: 0\n  do_rectify: false\n---\n"
+    )
+    cam = CameraModel.from_file(echo)
+    assert (cam.width, cam.height) == (640, 480) and cam.K[0, 2] == 320 and cam.D[0] == -0.1
+    cv = tmp_path / "cv.yaml"
+    cv.write_text(
+        "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
+        "   rows: 3\n   cols: 3\n   dt: d\n   data: [ 5.0e+02, 0., 3.2e+02, 0., 5.0e+02, "
+        "2.4e+02, 0., 0., 1. ]\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n"
+        "   cols: 5\n   dt: d\n   data: [ -0.1, 0.01, 0., 0., 0. ]\n"
+    )
+    assert np.allclose(CameraModel.from_file(cv).K, cam.K)
+    bad = tmp_path / "cvbad.yaml"
+    bad.write_text("%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   data: [1, 2,\n")
+    with pytest.raises(DataError, match=r"cvbad\.yaml: not valid YAML at line 5"):
+        CameraModel.from_file(bad)
+
+
+def test_matrix_header_fields_are_cross_checked(tmp_path):
+    path = tmp_path / "rc.yaml"
+    path.write_text(
+        "image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n"
+        "  data: [500, 0, 320, 0, 500, 240, 0, 0]\n"
+    )
+    with pytest.raises(DataError, match=r"rc\.yaml: camera_matrix: rows x cols = 3 x 3 but 8"):
+        CameraModel.from_file(path)
+    path.write_text(path.read_text().replace("0, 0]", "0, 0, 1]"))
+    assert CameraModel.from_file(path).K[2, 2] == 1
+
+
+def test_implausible_focal_length_principal_point_and_short_fisheye_d(tmp_path):
+    K = list(FISHEYE["K"])
+    K[0] = 1e30
+    with pytest.raises(DataError, match=r"fx\.yaml: K: fx 1e\+30, fy 1177\.72 .* implausible"):
+        CameraModel.from_file(_camera_yaml(tmp_path, "fx.yaml", K=K))
+    K = list(FISHEYE["K"])
+    K[5] = 1e5
+    with pytest.raises(DataError, match=r"cy\.yaml: K: principal point \(962\.275, 100000\)"):
+        CameraModel.from_file(_camera_yaml(tmp_path, "cy.yaml", K=K))
+    with pytest.raises(DataError, match=r"d3\.yaml: fisheye \(equidistant\) distortion has 4"):
+        CameraModel.from_file(_camera_yaml(tmp_path, "d3.yaml", D=[-0.05, -0.07, 0.09]))

@@ -38,6 +38,12 @@ from lidarcam.bench.kitti import (
     run_kitti_bench,
     write_bench_outputs,
 )
+from lidarcam.bench.kitti_sigma import (
+    format_calibration,
+    reliability_summary,
+    sigma_calibration,
+    sigma_figure,
+)
 from lidarcam.bench.summary import (
     DISTANCE_BINS_M,
     bin_label,
@@ -63,6 +69,7 @@ __all__ = [
     "error_figure",
     "error_statistics",
     "find_problems",
+    "format_calibration",
     "grouped_camera_summary",
     "grouped_statistics",
     "in_bin",
@@ -71,6 +78,7 @@ __all__ = [
     "points_in_label_box",
     "range_error_statistics",
     "range_error_summary",
+    "reliability_summary",
     "row_values",
     "rows_to_csv",
     "run_cone_bench",
@@ -78,5 +86,7 @@ __all__ = [
     "run_mono_bench",
     "run_stereo_bench",
     "sensor_summary",
+    "sigma_calibration",
+    "sigma_figure",
     "write_bench_outputs",
 ]

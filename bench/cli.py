@@ -11,7 +11,8 @@ from lidarcam.errors import ConfigError
 from lidarcam.fusion.cli import (
     add_box_source,
     add_fusion_options,
-    detector_from_args,
+    add_jobs_option,
+    detector_spec_from_args,
     fusion_settings_from_args,
 )
 
@@ -113,6 +114,7 @@ def add_bench_kitti(subparsers) -> None:
     p.add_argument("--frames", nargs="+", default=None, help="frame ids (default: all)")
     add_box_source(p)
     add_fusion_options(p)
+    add_jobs_option(p)
     p.add_argument(
         "--camera-range",
         choices=("mono", "stereo"),
@@ -146,7 +148,7 @@ def run_bench_kitti(args) -> int:
 
     if args.boxes not in (None, "labels"):
         raise ConfigError("bench kitti: --boxes must be 'labels' (or use --model)")
-    detector = detector_from_args(args)
+    detector = detector_spec_from_args(args)
     settings = KittiBenchSettings(
         max_occlusion=args.max_occlusion,
         min_points=args.min_points,
@@ -163,6 +165,7 @@ def run_bench_kitti(args) -> int:
         args.frames,
         settings,
         camera_range,
+        jobs=args.jobs,
     )
     paths = write_bench_outputs(bench, args.out)
     summary = bench["summary"]
@@ -184,6 +187,10 @@ def run_bench_kitti(args) -> int:
         )
     print("LiDAR:")
     print(format_table(summary, "lidar"))
+    if "sigma_calibration" in summary:
+        from lidarcam.bench.kitti_sigma import format_calibration
+
+        print(format_calibration(summary["sigma_calibration"]))
     if "camera" in summary:
         print(f"camera ({args.camera_range}):")
         print(format_table(summary, "camera"))

@@ -11,13 +11,16 @@ import csv
 import io
 import logging
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from lidarcam.batch import run_batch
+from lidarcam.bench.kitti_sigma import reliability_summary, sigma_calibration, sigma_figure
 from lidarcam.bench.summary import DISTANCE_BINS_M, grouped_statistics, range_error_summary
 from lidarcam.datasets.kitti import KittiLabel, KittiObject
-from lidarcam.errors import DataError, LidarcamError
+from lidarcam.errors import DataError
 from lidarcam.fusion.associate import FusionSettings
 from lidarcam.fusion.kitti import fuse_kitti_frame
 from lidarcam.geometry import transform_points
@@ -80,6 +83,9 @@ def _object_row(frame: str, label: KittiLabel, n_gt: int, est, settings) -> dict
         "distance_m": None,
         "center_m": None,
         "reliable": None,
+        "reason": None,
+        "distance_sigma_m": None,
+        "center_sigma_m": None,
         "distance_error_m": None,
         "center_error_m": None,
         "matched": est is not None,
@@ -88,6 +94,9 @@ def _object_row(frame: str, label: KittiLabel, n_gt: int, est, settings) -> dict
         row.update(
             n_points=est.n_points,
             reliable=est.reliable,
+            reason=est.reason,
+            distance_sigma_m=est.distance_sigma_m,
+            center_sigma_m=est.center_sigma_m,
             distance_m=est.distance_m,
             center_m=est.center_m,
         )
@@ -105,6 +114,7 @@ def run_kitti_bench(
     settings: KittiBenchSettings = KittiBenchSettings(),
     camera_range=None,
     progress: bool = True,
+    jobs: int | None = 1,
 ) -> dict:
     """Benchmark LiDAR distances against the labels of a KITTI object folder.
 
@@ -114,11 +124,13 @@ def run_kitti_bench(
         frames: frame ids (default: every frame with a label file).
         camera_range: optional callable ``(dataset, frame, calib, image, boxes) -> estimates``
             adding camera-only errors beside the LiDAR ones.
+        jobs: worker processes over the frames (:func:`lidarcam.batch.run_batch`; None = the
+            CPU count); the results do not depend on it. Processes need ``boxes`` and
+            ``camera_range`` to pickle (a detector as a ``DetectorSpec``), else the frames
+            run in this process.
     Returns:
         ``{"summary": ..., "rows": [...]}``; rows are per labelled object.
     """
-    from tqdm import tqdm
-
     dataset = KittiObject(kitti_dir)
     frames = frames or [f for f in dataset.frames() if dataset.has("label_2", f)]
     if not frames:
@@ -126,13 +138,19 @@ def run_kitti_bench(
     rows: list[dict] = []
     bad: list[dict] = []
     detection_counts = {"tp": 0, "fp": 0, "fn": 0}
-    for frame in tqdm(frames, desc="bench kitti", unit="frame", disable=not progress):
-        try:
-            rows_f, counts = _bench_frame(dataset, frame, boxes, settings, camera_range)
-        except LidarcamError as exc:
-            log.warning("frame %s skipped: %s", frame, exc)
-            bad.append({"frame": frame, "reason": str(exc)})
+    task = partial(
+        _bench_frame_task,
+        kitti_dir=str(dataset.root),
+        boxes=boxes,
+        settings=settings,
+        camera_range=camera_range,
+    )
+    for result in run_batch(task, frames, jobs, "bench kitti", progress, "frame"):
+        if not result.ok:  # any failure of a frame: listed with its reason, the rest go on
+            log.warning("frame %s skipped: %s", result.item, result.error)
+            bad.append({"frame": result.item, "reason": result.error})
             continue
+        rows_f, counts = result.value
         rows.extend(rows_f)
         for k in detection_counts:
             detection_counts[k] += counts.get(k, 0)
@@ -148,6 +166,8 @@ def run_kitti_bench(
         "n_labels": len(rows),
         "n_evaluated": len(scored),
         "lidar": grouped_statistics(scored),
+        **reliability_summary(scored),
+        "sigma_calibration": sigma_calibration(scored),
     }
     if camera_range is not None:
         summary["camera"] = grouped_statistics(
@@ -161,6 +181,11 @@ def run_kitti_bench(
             "precision": tp / (tp + fp) if tp + fp else None,
         }
     return {"summary": summary, "rows": rows}
+
+
+def _bench_frame_task(frame, kitti_dir, boxes, settings, camera_range):
+    """:func:`_bench_frame` of one frame id; a worker-process task."""
+    return _bench_frame(KittiObject(kitti_dir), frame, boxes, settings, camera_range)
 
 
 def _bench_frame(dataset, frame, boxes, settings, camera_range):
@@ -244,6 +269,9 @@ CSV_COLUMNS = [
     "center_error_m",
     "n_points",
     "reliable",
+    "distance_sigma_m",
+    "center_sigma_m",
+    "reason",
     "camera_distance_m",
     "camera_distance_error_m",
     "camera_center_error_m",
@@ -311,6 +339,8 @@ def write_bench_outputs(bench: dict, out_dir) -> list[Path]:
         write_text_atomic(out_dir / "objects.csv", rows_to_csv(bench["rows"])),
     ]
     paths.append(error_figure(bench["rows"], out_dir / "distance_error.png"))
+    scored = [r for r in bench["rows"] if r["evaluated"]]
+    paths.append(sigma_figure(scored, out_dir / "distance_sigma.png"))
     return paths
 
 

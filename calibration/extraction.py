@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import inspect
 import logging
-import os
 import time
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from lidarcam.batch import cpu_count, run_batch
 from lidarcam.board import Board
 from lidarcam.camera import CameraModel
 from lidarcam.errors import CalibrationError, ConfigError, DataError
@@ -170,28 +171,16 @@ def image_sides(pairs, camera, board, settings) -> dict[str, tuple]:
     (the chessboard search is most of a capture's time and the images are independent).
     Returns {capture id: (ImageBoard | None, reason | None, seconds)}."""
     todo = [p for p in pairs if not p.reason]
-    jobs = settings.jobs or min(os.cpu_count() or 1, 4)
-    jobs = max(1, min(jobs, len(todo)))
-    out: dict[str, tuple] = {}
-    if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-        from concurrent.futures.process import BrokenProcessPool
+    jobs = settings.jobs or min(cpu_count(), 4)
+    task = partial(_image_file_side, camera=camera, board=board, settings=settings)
 
-        try:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = {
-                    pool.submit(_image_file_side, p, camera, board, settings): p.id for p in todo
-                }
-                for k, fut in enumerate(as_completed(futures), 1):
-                    out[futures[fut]] = fut.result()
-                    _log_image(k, len(todo), futures[fut], out[futures[fut]])
-            return out
-        except (OSError, BrokenProcessPool) as exc:  # no worker processes here: go on in one
-            log.warning("image side: worker processes failed (%s); continuing in one", exc)
-    for k, p in enumerate([p for p in todo if p.id not in out], len(out) + 1):
-        out[p.id] = _image_file_side(p, camera, board, settings)
-        _log_image(k, len(todo), p.id, out[p.id])
-    return out
+    def outcome(r) -> tuple:  # an unexpected failure of one image: its reason, not fatal
+        return r.value if r.ok else (None, f"image: {r.error}", 0.0)
+
+    results = run_batch(
+        task, todo, jobs, on_result=lambda k, n, r: _log_image(k, n, r.item.id, outcome(r))
+    )
+    return {r.item.id: outcome(r) for r in results}
 
 
 def _log_image(k: int, n: int, capture_id: str, result: tuple) -> None:

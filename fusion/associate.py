@@ -12,25 +12,32 @@ background and nearer objects that overlap it. ``fuse_boxes`` separates them:
    (:mod:`lidarcam.fusion.selection`);
 4. nearest-object ownership: boxes are settled nearest first, and a point taken by a nearer
    object is not available to a farther box behind it;
-5. distance = robust range to the nearest surface; centre = the visible surface completed by
-   the class's extent (:mod:`lidarcam.fusion.shape`).
+5. a box cut by the image border takes its object's points past the border too
+   (:mod:`lidarcam.fusion.border`);
+6. distance = robust range to the nearest surface; centre = the visible surface completed by
+   the class's extent (:mod:`lidarcam.fusion.shape`);
+7. a 1-sigma for both and the ``reliable`` flag with its reason
+   (:mod:`lidarcam.fusion.uncertainty`). A bad box (not finite, empty, outside the image)
+   gets its reason and no estimate; it never stops the frame.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from lidarcam.camera import CameraModel
-from lidarcam.errors import ConfigError, DataError
+from lidarcam.errors import ConfigError
+from lidarcam.fusion.border import beyond_border_points, border_sides, extend_past_border
 from lidarcam.fusion.clusters import range_adaptive_clusters
 from lidarcam.fusion.ground import fit_ground_plane, ground_mask
 from lidarcam.fusion.priors import class_prior
-from lidarcam.fusion.selection import assign_clusters, box_frustum
+from lidarcam.fusion.selection import Selection, assign_clusters, box_frustum
 from lidarcam.fusion.settings import FusionSettings
 from lidarcam.fusion.shape import ground_basis, object_box
+from lidarcam.fusion.uncertainty import ObjectDiagnostics, object_sigmas, sigma_reasons
 from lidarcam.geometry import as_points, check_transform, transform_points
 from lidarcam.projection import Projection, project_valid
 
@@ -53,20 +60,33 @@ class ObjectEstimate:
     reliable: bool
     reason: str | None = None
     point_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
+    distance_sigma_m: float | None = None
+    center_sigma_m: float | None = None
+    diagnostics: ObjectDiagnostics | None = field(default=None, repr=False)
 
     def to_json(self) -> dict:
         return {
-            "box_xyxy": [float(v) for v in self.box_xyxy],
+            "box_xyxy": [_finite(v) for v in self.box_xyxy],
             "label": self.label,
-            "score": float(self.score),
+            "score": _finite(self.score),
             "n_points": int(self.n_points),
             "distance_m": None if self.distance_m is None else round(float(self.distance_m), 4),
             "center_m": None
             if self.center_m is None
             else [round(float(v), 4) for v in self.center_m],
+            "distance_sigma_m": _rounded(self.distance_sigma_m),
+            "center_sigma_m": _rounded(self.center_sigma_m),
             "reliable": bool(self.reliable),
             "reason": self.reason,
         }
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if np.isfinite(value) else None  # JSON has no NaN
+
+
+def _rounded(value: float | None) -> float | None:
+    return None if value is None else round(float(value), 4)
 
 
 @dataclass
@@ -96,18 +116,27 @@ class FusionResult:
 
 
 def _box_tuple(box) -> tuple[tuple[float, float, float, float], str, float]:
+    """(x1, y1, x2, y2), label, score of one box; coordinates that are not 4 numbers become
+    NaN (the box is then reported as not finite, never an exception)."""
     if hasattr(box, "box_xyxy"):
-        return (
-            tuple(float(v) for v in box.box_xyxy),
-            str(getattr(box, "label", "")),
-            float(getattr(box, "score", 1.0) if getattr(box, "score", None) is not None else 1.0),
-        )
-    values = list(box)
-    return (
-        tuple(float(v) for v in values[:4]),
-        str(values[4]) if len(values) > 4 else "",
-        (float(values[5]) if len(values) > 5 else 1.0),
-    )
+        xyxy, label = box.box_xyxy, str(getattr(box, "label", ""))
+        score = getattr(box, "score", None)
+    else:
+        values = list(box)
+        xyxy = values[:4]
+        label = str(values[4]) if len(values) > 4 else ""
+        score = values[5] if len(values) > 5 else None
+    try:
+        coords = tuple(float(v) for v in xyxy)
+    except (TypeError, ValueError):
+        coords = ()
+    if len(coords) != 4:
+        coords = (float("nan"),) * 4
+    try:
+        score = 1.0 if score is None else float(score)
+    except (TypeError, ValueError):
+        score = float("nan")
+    return coords, label, score
 
 
 def fuse_boxes(
@@ -141,6 +170,14 @@ def fuse_boxes(
         if T_ref_lidar is None
         else check_transform(T_ref_lidar, "T_ref_lidar", tol=1e-4)
     )
+    parsed = [_box_tuple(b) for b in boxes]
+    # A bad box is reported as such (its own reason) and takes part in nothing.
+    bad = [_box_problem(b, camera) for b, _, _ in parsed]
+    box_given = [b for b, _, _ in parsed]
+    parsed = [
+        (_OFF_IMAGE if why is not None else _clipped(b, camera), lab, sc)
+        for (b, lab, sc), why in zip(parsed, bad, strict=True)
+    ]
     proj = project_valid(pts, T_cam_lidar, camera, 0.1)
     fov_lidar = pts[proj.index]
     plane = fit_ground_plane(fov_lidar, settings.ground) if settings.remove_ground else None
@@ -161,10 +198,6 @@ def fuse_boxes(
     fy = float(camera.K[1, 1])
     T_ref_cam = T_ref_lidar @ np.linalg.inv(T_cam_lidar)
 
-    parsed = [_box_tuple(b) for b in boxes]
-    for box, _, _ in parsed:
-        if not (np.isfinite(box).all() and box[2] > box[0] and box[3] > box[1]):
-            raise DataError(f"box {list(box)}: expected finite x1 < x2, y1 < y2 (pixels)")
     # Rays of each box's left and right sides, in the reference frame, for the completion.
     sides = np.array([[(b[0], (b[1] + b[3]) / 2), (b[2], (b[1] + b[3]) / 2)] for b, _, _ in parsed])
     side_dirs = np.zeros((0, 2, 3))
@@ -192,10 +225,11 @@ def fuse_boxes(
 
     # Per box: (indices into P, depth-cue weight, score, log depth ratio[, shared note]).
     selections: list[tuple] = []
+    frusta: list = [None] * len(parsed)
     if settings.method == "shrink":
         for box, _, _ in parsed:
             idx = candidates(box, 0.0)
-            selections.append((idx[inside(idx, box, settings.shrink)], 1.0, 0.0, 0.0))
+            selections.append(Selection(idx[inside(idx, box, settings.shrink)]))
     else:
         cand = [candidates(b, settings.margin) for b, _, _ in parsed]
         # One clustering of the points in any box's frustum, with a range-adaptive voxel.
@@ -216,26 +250,66 @@ def fuse_boxes(
         selections = assign_clusters(frusta, parsed, fy, settings, P.shape[0])
 
     objects = []
-    nearest_order = np.argsort([_median_depth(P, s[0]) for s in selections], kind="stable")
+    nearest_order = np.argsort([_median_depth(P, s.index) for s in selections], kind="stable")
     rank = np.empty(len(parsed), dtype=np.int64)
     rank[nearest_order] = np.arange(len(parsed))
-    for k, ((box, label, score), (sel, depth_weight, *_)) in enumerate(
-        zip(parsed, selections, strict=True)
-    ):
+    past = None  # the non-ground points past the image border: (P, uv, cloud index), on demand
+    for k, ((box, label, score), selection) in enumerate(zip(parsed, selections, strict=True)):
+        sel = selection.index
         n = int(sel.size)
-        reasons = [selections[k][4]] if len(selections[k]) > 4 else []
-        distance = center = None
+        if bad[k] is not None:
+            objects.append(ObjectEstimate(box_given[k], label, score, 0, None, None, False, bad[k]))
+            continue
+        reasons = [selection.note] if selection.note else []
+        distance = center = sigma_d = sigma_c = diag = None
+        prior = class_prior(label)
+        used = cloud_index[sel]
+        cut = settings.method == "cluster" and any(border_sides(box, camera))
         if n:
             pts_obj = P[sel]
+            if cut:  # the object goes on past the image border, and the LiDAR sees it there
+                if past is None:
+                    rows = [b[1::2] for b, _, _ in parsed if any(border_sides(b, camera))]
+                    rows = (min(r[0] for r in rows), max(r[1] for r in rows))
+                    past = _past_border(
+                        pts, T_cam_lidar, T_ref_lidar, camera, plane, settings, rows
+                    )
+                more = extend_past_border(
+                    pts_obj - T_ref_cam[:3, 3],
+                    past[0] - T_ref_cam[:3, 3],
+                    past[1],
+                    box,
+                    camera,
+                    1.5 * float(np.hypot(prior.length_m, prior.width_m)) + 0.5,
+                    lambda q: range_adaptive_clusters(
+                        q, settings.voxel_m, 10.0, settings.voxel_min_m, settings.voxel_max_m
+                    ),
+                    uv[sel],
+                )
+                pts_obj = np.vstack([pts_obj, past[0][more]])
+                used = np.concatenate([used, past[2][more]])
             center, distance = object_box(
                 pts_obj,
-                class_prior(label),
+                prior,
                 basis,
                 ground_offset,
                 settings.near_quantile,
-                (T_ref_cam[:3, 3], side_dirs[k, 0], side_dirs[k, 1]),
+                None if cut else (T_ref_cam[:3, 3], side_dirs[k, 0], side_dirs[k, 1]),
             )
             center = center.tolist()
+            if frusta[k] is not None:  # the ranges of the points in the box, for occluders
+                r_box = frusta[k][3][frusta[k][1]]
+            else:
+                in_box = candidates(box, 0.0)
+                r_box = np.sqrt((P[in_box[inside(in_box, box, 0.0)]] ** 2).sum(axis=1))
+            r_sel = np.sqrt((pts_obj**2).sum(axis=1))
+            spread = float(np.subtract(*np.percentile(r_sel, [90, 10]))) if n > 2 else 0.0
+            diag = replace(
+                _diagnostics(box, selection, distance, uv, r_box, camera),
+                range_spread_m=spread,
+                shared=bool(not selection.note and _shared_with(k, selections)),
+            )
+            sigma_d, sigma_c, terms = object_sigmas(diag, prior)
         else:
             reasons.append("no LiDAR points on the object")
         if 0 < n < settings.min_points:
@@ -243,22 +317,105 @@ def fuse_boxes(
         overlap = _overlap_by_nearer(k, parsed, rank)
         if overlap > settings.max_overlap:
             reasons.append(f"{overlap:.0%} of the box covered by nearer objects")
-        if n and depth_weight < 0.05:
+        if n and selection.depth_weight < 0.05:
             reasons.append("LiDAR depth disagrees with the box size")
+        if n and diag.shared:
+            reasons.append("ambiguous clusters: its points are shared with an overlapping box")
+        if n and not reasons:
+            reasons += sigma_reasons(terms, sigma_d, settings.max_sigma_m)
         objects.append(
             ObjectEstimate(
-                box,
+                box_given[k],
                 label,
                 score,
-                n,
+                int(used.size),
                 distance,
                 center,
                 not reasons,
                 "; ".join(reasons) or None,
-                cloud_index[sel],
+                used,
+                sigma_d,
+                sigma_c,
+                diag,
             )
         )
     return FusionResult(objects, proj, ground, plane)
+
+
+def _past_border(pts, T_cam_lidar, T_ref_lidar, camera, plane, settings, rows):
+    """(P (M, 3) reference frame, uv (M, 2), cloud index (M,)) of the non-ground points in
+    front of the camera that project past the left or right image border, in ``rows``."""
+    uv, index = beyond_border_points(pts, T_cam_lidar, camera, 0.1, rows)
+    lidar = pts[index]
+    off = ~ground_mask(lidar, plane, settings.ground.clearance_m)
+    return transform_points(T_ref_lidar, lidar[off]), uv[off], index[off]
+
+
+def _shared_with(k: int, selections) -> bool:
+    """True when box k's points were also given to another box that shares them (two objects
+    side by side whose points formed one cluster): the nearest surface may be the other's."""
+    sel = selections[k].index
+    return any(
+        j != k and s.note and np.intersect1d(sel, s.index).size > 0
+        for j, s in enumerate(selections)
+    )
+
+
+_OFF_IMAGE = (-10.0, -10.0, -9.0, -9.0)  # stands in for a bad box: no point can fall in it
+
+
+def _box_problem(box, camera: CameraModel) -> str | None:
+    """Why a box cannot be fused (not finite, empty, outside the image), or None."""
+    if not np.isfinite(box).all():
+        return f"box {[float(v) for v in box]} is not finite"
+    if not (box[2] > box[0] and box[3] > box[1]):
+        return f"box {[float(v) for v in box]} has zero area (expected x1 < x2, y1 < y2)"
+    if box[2] <= 0 or box[3] <= 0 or box[0] >= camera.width or box[1] >= camera.height:
+        return f"box {[float(v) for v in box]} is outside the {camera.width}x{camera.height} image"
+    return None
+
+
+def _clipped(box, camera: CameraModel) -> tuple[float, float, float, float]:
+    return (
+        max(box[0], 0.0),
+        max(box[1], 0.0),
+        min(box[2], float(camera.width)),
+        min(box[3], float(camera.height)),
+    )
+
+
+def _diagnostics(box, selection, distance, uv, r_box, camera):
+    """What the frame says about one object's estimate (:class:`ObjectDiagnostics`); ``r_box``
+    are the ranges of the (non-ground) points in its box."""
+    sel = selection.index
+    n = int(sel.size)
+    f = float(np.sqrt(camera.K[0, 0] * camera.K[1, 1]))
+    box_w, box_h = box[2] - box[0], box[3] - box[1]
+    suv = uv[sel]
+    area_px = max(float(np.ptp(suv[:, 0]) * np.ptp(suv[:, 1])), 1.0) if n > 2 else box_w * box_h
+    spacing_rad = float(np.sqrt(area_px / max(n, 1))) / f
+    n_front = int(np.count_nonzero(r_box < distance - 0.5))
+    front_share = n_front / (n_front + max(n, 1))
+    edge = 2.0
+    border = bool(
+        box[0] <= edge
+        or box[1] <= edge
+        or box[2] >= camera.width - edge
+        or box[3] >= camera.height - edge
+    )
+    expected = n * (box_w * box_h) / area_px if n > 2 else 0.0
+    ratio = selection.runner_up_score / selection.score if selection.score > 0 else 0.0
+    return ObjectDiagnostics(
+        n,
+        float(distance),
+        spacing_rad,
+        float(selection.log_depth_ratio),
+        float(ratio),
+        float(selection.runner_up_range_m - distance),
+        float(front_share),
+        border,
+        float(expected),
+    )
 
 
 def _median_depth(P: np.ndarray, sel: np.ndarray) -> float:

@@ -5,30 +5,60 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from pathlib import Path
 
 from lidarcam import ConfigError, draw_points, project_points, write_image, write_json
 from lidarcam.datasets.kitti import KittiObject
-from lidarcam.detectors import load_detector
-from lidarcam.fusion import (
-    FusionSettings,
-    fuse_files,
-    fuse_kitti_frame,
-    load_plate_frame,
-    write_frame_outputs,
-)
+from lidarcam.fusion import FusionSettings, fuse_files, load_plate_frame
+from lidarcam.fusion.kitti import DetectorSpec, fuse_kitti_frames
 
 log = logging.getLogger(__name__)
 
 
 def add_frame_source(p: argparse.ArgumentParser) -> None:
-    """A KITTI frame (--kitti, --frame) or one capture of any plate (--image, --cloud, ...)."""
+    """KITTI frames (--kitti, --frames | --all) or one capture of any plate (--image, ...)."""
     p.add_argument("--kitti", type=Path, help="KITTI object folder (training/ or its parent)")
-    p.add_argument("--frame", nargs="+", help="KITTI frame id(s), e.g. 000134")
+    p.add_argument(
+        "--frames",
+        "--frame",
+        dest="frame",
+        nargs="+",
+        metavar="ID",
+        help="KITTI frame id(s), e.g. 000134",
+    )
+    p.add_argument(
+        "--all", dest="all_frames", action="store_true", help="every frame of the KITTI folder"
+    )
     p.add_argument("--image", type=Path, help="an image (non-KITTI mode)")
     p.add_argument("--cloud", type=Path, help="its LiDAR sweep (.pcd .ply .bin .npy)")
     p.add_argument("--camera", type=Path, help="camera.yaml of the image")
     p.add_argument("--extrinsics", type=Path, help="extrinsics.yaml with T_cam_lidar")
+
+
+def kitti_frames(args, dataset: KittiObject) -> list[str]:
+    """The frame ids of --frames, or every frame of the folder with --all."""
+    if args.all_frames and args.frame:
+        raise ConfigError("give --frames ID [ID ...] or --all, not both")
+    if args.all_frames:
+        frames = dataset.frames()
+        if not frames:
+            raise ConfigError(f"--all: no frames in {dataset.root} (calib/*.txt)")
+        return frames
+    if not args.frame:
+        raise ConfigError("--kitti needs --frames ID [ID ...] or --all")
+    return list(dict.fromkeys(args.frame))  # a frame given twice is fused once
+
+
+def add_jobs_option(p: argparse.ArgumentParser) -> None:
+    """``--jobs N``: worker processes over frames (default: the CPU count)."""
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="worker processes over the frames (default: the CPU count; 1: this process)",
+    )
 
 
 def check_plate_args(args) -> None:
@@ -46,8 +76,9 @@ def add_box_source(p: argparse.ArgumentParser) -> None:
     src.add_argument(
         "--boxes",
         default=None,
-        help="'labels' (KITTI label_2 boxes) or, with --image, a KITTI-format "
-        "label/detection file of 2-D boxes",
+        help="'labels' (KITTI label_2 boxes) or a box file: the detections.json of "
+        "'lidarcam detect' (each image's entry found by file name), a CSV "
+        "x1,y1,x2,y2[,label[,score]], or KITTI label lines",
     )
     src.add_argument(
         "--model",
@@ -94,14 +125,22 @@ def fusion_settings_from_args(args):
     return FusionSettings(method=args.method, shrink=shrink)
 
 
-def detector_from_args(args):
+def detector_spec_from_args(args) -> DetectorSpec | None:
+    """The detector of --model and its options as a :class:`DetectorSpec` (it loads in each
+    worker process), or None without --model."""
     if args.model is None:
         return None
     classes = args.classes[0] if args.classes in (["road"], ["all"]) else args.classes
     kwargs = {"iou": args.iou, "tile": args.tile, "classes": classes, "cyclists": True}
     if args.conf is not None:
         kwargs["conf"] = args.conf
-    return load_detector(args.model, **kwargs)
+    return DetectorSpec.of(args.model, **kwargs)
+
+
+def detector_from_args(args):
+    """The loaded detector of --model, or None."""
+    spec = detector_spec_from_args(args)
+    return None if spec is None else spec.load()
 
 
 def add_fuse(subparsers) -> None:
@@ -109,38 +148,38 @@ def add_fuse(subparsers) -> None:
         "fuse",
         help="LiDAR distances for the 2-D boxes of an image (labels or a detector)",
         description="Project a LiDAR sweep into an image, find each box's object points and "
-        "estimate its distance and 3-D position. KITTI mode: --kitti DIR --frame ID."
-        " Any sensor plate: --image, --cloud, --camera, --extrinsics.",
+        "estimate its distance and 3-D position. KITTI mode: --kitti DIR --frames ID [ID ...]"
+        " or --all; a frame that fails is listed with its reason and the others still run "
+        "(exit status 0: every frame fused, 1: some failed, 2: none). Any sensor plate: "
+        "--image, --cloud, --camera, --extrinsics.",
     )
     add_frame_source(p)
+    from lidarcam.datasets.recordings.cli import add_bag_option
+
+    add_bag_option(p, "its synchronised, de-skewed frames (`extract --mode frames`) are fused")
     add_box_source(p)
     add_fusion_options(p)
+    add_jobs_option(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=run_fuse)
 
 
 def run_fuse(args) -> int:
     settings = fusion_settings_from_args(args)
-    detector = detector_from_args(args)
+    detector = detector_spec_from_args(args)
+    if args.kitti is not None:
+        frames = kitti_frames(args, KittiObject(args.kitti))
     run = {"fusion": settings, "boxes": "labels" if detector is None else "detector"}
-    if detector is not None and hasattr(detector, "describe"):
+    if detector is not None:
         run["detector"] = detector.describe()
     write_json(args.out / "settings.json", run)  # what it takes to repeat the run
     if args.kitti is not None:
-        if not args.frame:
-            raise ConfigError("--kitti needs --frame ID [ID ...]")
         boxes = detector if detector is not None else (args.boxes or "labels")
-        if isinstance(boxes, str) and boxes != "labels":
-            raise ConfigError("with --kitti, --boxes must be 'labels' (or use --model)")
-        dataset = KittiObject(args.kitti)
-        for frame in args.frame:
-            fused = fuse_kitti_frame(dataset, frame, boxes, settings)
-            json_path, png_path = write_frame_outputs(fused, args.out)
-            _print_objects(frame, fused.result.objects)
-            print(f"wrote {json_path} and {png_path}")
-        return 0
+        return _fuse_kitti(args, frames, boxes, settings)
     if detector is None and args.boxes is None:
         raise ConfigError("fuse --image needs --model or --boxes FILE")
+    if getattr(args, "bag", None) is not None:
+        return _fuse_bag(args, detector, settings)
     check_plate_args(args)
     result_json, png_path, json_path = fuse_files(
         args.image,
@@ -153,6 +192,67 @@ def run_fuse(args) -> int:
     )
     _print_objects(result_json["frame"], result_json["objects"])
     print(f"wrote {json_path} and {png_path}")
+    return 0
+
+
+def _fuse_bag(args, detector, settings) -> int:
+    """``fuse --bag``: extract the frames (``extract --mode frames``), fuse each one."""
+    from lidarcam.datasets.recordings.cli import extract_bag_frames
+
+    if args.extrinsics is None:
+        raise ConfigError("fuse --bag needs --extrinsics")
+    frames_dir = args.out / "frames"
+    rep = extract_bag_frames(args, frames_dir)
+    camera = args.camera or frames_dir / "camera.yaml"
+    if not Path(camera).is_file():
+        raise ConfigError("fuse --bag: give --camera-info-topic or --camera")
+    done = 0
+    for f in rep["frames"]:
+        if not f["written"]:
+            print(f"  {f['frame']}: not written: {f.get('reason', 'incomplete')}")
+            continue
+        result_json, png_path, json_path = fuse_files(
+            frames_dir / f["image"],
+            frames_dir / f["cloud"],
+            camera,
+            args.extrinsics,
+            boxes=detector if detector is not None else args.boxes,
+            settings=settings,
+            out_dir=args.out,
+        )
+        _print_objects(result_json["frame"], result_json["objects"])
+        done += 1
+    print(f"fused {done} of {len(rep['frames'])} frames; wrote {args.out}")
+    return 0 if done else 2
+
+
+def _fuse_kitti(args, frames: list[str], boxes, settings) -> int:
+    """Fuse the frames, print each, list the failed ones; exit status 0 / 1 / 2 (all / some /
+    none fused)."""
+    results = fuse_kitti_frames(
+        args.kitti, frames, boxes, settings, args.out, args.jobs, progress=len(frames) > 1
+    )
+    for r in results:
+        if r.ok:
+            _print_objects(r.item, r.value["report"]["objects"])
+            print(f"wrote {r.value['json']} and {r.value['png']}")
+    failed = [r for r in results if not r.ok]
+    listing = {
+        "frames": [r.item for r in results if r.ok],
+        "bad_frames": [{"frame": r.item, "reason": r.error} for r in failed],
+    }
+    path = write_json(args.out / "frames.json", listing)
+    if failed:
+        for r in failed:
+            print(f"lidarcam fuse: frame {r.item} failed: {r.error}", file=sys.stderr)
+        print(
+            f"{len(results) - len(failed)} of {len(results)} frames fused; failed: "
+            + ", ".join(r.item for r in failed)
+            + f" (listed in {path})"
+        )
+        return 2 if len(failed) == len(results) else 1
+    if len(results) > 1:
+        print(f"{len(results)} frames fused (listed in {path})")
     return 0
 
 
@@ -170,8 +270,8 @@ def add_project(subparsers) -> None:
         "project",
         help="draw a LiDAR sweep on its image, coloured by depth (check an extrinsic)",
         description="Project every LiDAR point into the image and draw it coloured by depth. "
-        "KITTI mode: --kitti DIR --frame ID. Any plate: --image, --cloud, --camera, "
-        "--extrinsics.",
+        "KITTI mode: --kitti DIR --frames ID [ID ...] or --all. Any plate: --image, --cloud, "
+        "--camera, --extrinsics.",
     )
     add_frame_source(p)
     p.add_argument(
@@ -187,10 +287,8 @@ def add_project(subparsers) -> None:
 def run_project(args) -> int:
     jobs = []
     if args.kitti is not None:
-        if not args.frame:
-            raise ConfigError("--kitti needs --frame ID [ID ...]")
         ds = KittiObject(args.kitti)
-        for frame in args.frame:
+        for frame in kitti_frames(args, ds):
             calib, image = ds.calib(frame), ds.image(frame, 2)
             camera, _ = calib.camera(2, image.shape[1], image.shape[0])
             jobs.append((frame, image, ds.velodyne(frame), calib.T_cam_velo(2), camera))

@@ -12,7 +12,7 @@ def fusion_overlay(
     image_bgr: np.ndarray, result: FusionResult, max_depth_m: float = 60.0
 ) -> np.ndarray:
     """The image darkened, every projected point as a small dot coloured by depth, the points
-    each object used drawn large, and each box with its label and distance."""
+    each object used drawn large, and each box with its label, distance and 1-sigma."""
     import cv2
 
     out = (image_bgr * 0.6).astype(np.uint8)
@@ -33,7 +33,12 @@ def fusion_overlay(
                 cv2.circle(out, (int(u), int(v)), 2, tuple(int(x) for x in colours[k]), -1)
         cv2.rectangle(out, (x1, y1), (x2, y2), colour, 2)
         text = obj.label or "object"
-        text += f" {obj.distance_m:.1f} m" if obj.distance_m is not None else " no points"
+        if obj.distance_m is None:
+            text += " no points"
+        elif obj.distance_sigma_m is not None:
+            text += f" {obj.distance_m:.1f}+-{obj.distance_sigma_m:.1f} m"
+        else:
+            text += f" {obj.distance_m:.1f} m"
         draw_label(out, text, (x1, y1 - 3), colour, 0.45)
     draw_label(
         out,

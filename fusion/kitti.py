@@ -1,4 +1,5 @@
-"""Fusion on KITTI object frames: label boxes (or a detector's) in, one JSON + figure out.
+"""Fusion on KITTI object frames: label boxes (or a detector's, or a box file's) in, one
+JSON + figure out per frame; many frames in worker processes (:func:`fuse_kitti_frames`).
 
 Distances and centres are in ``cam0_rect``, the frame of the KITTI labels (origin at the
 rectified reference camera's optical centre).
@@ -7,28 +8,23 @@ rectified reference camera's optical centre).
 from __future__ import annotations
 
 import logging
+import os
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from lidarcam.batch import ItemResult, run_batch
 from lidarcam.datasets.kitti import KittiCalib, KittiLabel, KittiObject
 from lidarcam.errors import ConfigError, DataError
 from lidarcam.fusion.associate import FusionResult, fuse_boxes
+from lidarcam.fusion.box_files import Box, read_box_file
 from lidarcam.fusion.outputs import write_fusion_outputs
 from lidarcam.fusion.settings import FusionSettings
 
 log = logging.getLogger(__name__)
 FRAME_OF_REFERENCE = "cam0_rect"
-
-
-@dataclass(frozen=True)
-class Box:
-    """A 2-D box to fuse: pixels of image_2, a class name, a score."""
-
-    box_xyxy: tuple[float, float, float, float]
-    label: str
-    score: float = 1.0
 
 
 def label_boxes(labels: list[KittiLabel]) -> list[Box]:
@@ -101,3 +97,100 @@ def fuse_kitti_frame(
 def write_frame_outputs(fused: KittiFrameFusion, out_dir: str | Path) -> tuple[Path, Path]:
     """``OUT/<frame>.json`` and ``OUT/<frame>_fusion.png`` (:func:`write_fusion_outputs`)."""
     return write_fusion_outputs(out_dir, fused.frame, FRAME_OF_REFERENCE, fused.image, fused.result)
+
+
+_LOADED: dict = {}  # (process id, DetectorSpec) -> detector: one load per process
+
+
+@dataclass(frozen=True)
+class DetectorSpec:
+    """A detector named by how to load it (``load_detector(model, **options)``): it pickles
+    to worker processes, and each process loads its own once, on first use.
+
+    Attributes:
+        model: ``"default"`` or a path to an ``.onnx`` file.
+        options: ``load_detector`` keyword arguments as ``(name, value)`` pairs (list values
+            as tuples, so the spec hashes).
+    """
+
+    model: str
+    options: tuple[tuple[str, object], ...] = ()
+
+    @classmethod
+    def of(cls, model: str, **options) -> DetectorSpec:
+        items = sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in options.items())
+        return cls(str(model), tuple(items))
+
+    def load(self):
+        """The detector, loaded in this process on the first call."""
+        key = (os.getpid(), self)
+        if key not in _LOADED:
+            from lidarcam.detectors import load_detector
+
+            opts = {k: list(v) if isinstance(v, tuple) else v for k, v in self.options}
+            _LOADED[key] = load_detector(self.model, **opts)
+        return _LOADED[key]
+
+    def __call__(self, image_bgr: np.ndarray, **kwargs):
+        return self.load()(image_bgr, **kwargs)
+
+    def describe(self) -> dict:
+        detector = self.load()
+        return detector.describe() if hasattr(detector, "describe") else {"model": self.model}
+
+
+def fuse_kitti_frames(
+    kitti_dir: str | os.PathLike,
+    frames: list[str],
+    boxes="labels",
+    settings: FusionSettings = FusionSettings(),
+    out_dir: str | os.PathLike | None = None,
+    jobs: int | None = 1,
+    progress: bool = False,
+) -> list[ItemResult]:
+    """Fuse many KITTI frames, in ``jobs`` worker processes (:func:`lidarcam.batch.run_batch`;
+    None = the CPU count; the results do not depend on it); a bad frame is reported with its
+    reason and the others still run.
+
+    Args:
+        kitti_dir: the KITTI object folder.
+        frames: frame ids.
+        boxes: ``"labels"``, a detector (picklable to use processes: a
+            :class:`DetectorSpec`), a box file path (:func:`read_box_file`; each frame's
+            entry picked by its image's file name), or a list of boxes for every frame.
+        out_dir: where each frame's ``<frame>.json`` and ``<frame>_fusion.png`` are written
+            (:func:`write_frame_outputs`), or None.
+    Returns:
+        One :class:`ItemResult` per frame, in order; ``value`` = ``{"report": the frame's
+        JSON report, "json": path or None, "png": path or None}``.
+    """
+    dataset = KittiObject(kitti_dir)  # a bad folder is an error before any frame runs
+    if isinstance(boxes, str | os.PathLike) and boxes != "labels":
+        boxes = Path(boxes)
+        if not boxes.is_file():
+            raise DataError(f"{boxes}: box file not found")
+    task = partial(
+        _fuse_frame_task,
+        kitti_dir=str(dataset.root),
+        boxes=boxes,
+        settings=settings,
+        out_dir=None if out_dir is None else str(out_dir),
+    )
+    results = run_batch(task, list(frames), jobs, "fuse", progress, "frame")
+    for r in results:
+        if not r.ok:
+            log.debug("frame %s skipped: %s", r.item, r.error)
+    return results
+
+
+def _fuse_frame_task(frame: str, kitti_dir: str, boxes, settings, out_dir: str | None) -> dict:
+    """Fuse one frame and write its files; a worker-process task."""
+    dataset = KittiObject(kitti_dir)
+    if isinstance(boxes, Path):
+        check_frame(dataset, frame)
+        boxes = read_box_file(boxes, image=dataset.path("image_2", frame))
+    fused = fuse_kitti_frame(dataset, frame, boxes, settings)
+    json_path = png_path = None
+    if out_dir is not None:
+        json_path, png_path = (str(p) for p in write_frame_outputs(fused, out_dir))
+    return {"report": fused.to_json(), "json": json_path, "png": png_path}

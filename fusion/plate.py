@@ -8,26 +8,15 @@ from pathlib import Path
 
 from lidarcam.camera import CameraModel
 from lidarcam.clouds import correct_ring_ranges, read_cloud
-from lidarcam.datasets.kitti import read_labels
 from lidarcam.errors import ConfigError
 from lidarcam.fusion.associate import fuse_boxes
-from lidarcam.fusion.kitti import label_boxes
+from lidarcam.fusion.box_files import read_box_file
 from lidarcam.fusion.outputs import write_fusion_outputs
 from lidarcam.fusion.settings import FusionSettings
 from lidarcam.io import read_extrinsics, read_image, read_ring_corrections
 
 log = logging.getLogger(__name__)
 FRAME_OF_REFERENCE = "camera"  # distances and centres are in the image camera's frame
-
-
-def read_box_file(path: str | os.PathLike):
-    """2-D boxes from a KITTI-format label or detection file (DontCare skipped)."""
-    labels = read_labels(path)
-    boxes = label_boxes(labels)
-    for box, lab in zip(boxes, [lab for lab in labels if not lab.is_dontcare], strict=True):
-        if lab.score is not None:
-            object.__setattr__(box, "score", lab.score)
-    return boxes
 
 
 def load_plate_frame(image_path, cloud_path, camera_path, extrinsics_path):
@@ -74,7 +63,9 @@ def load_plate_frame(image_path, cloud_path, camera_path, extrinsics_path):
 def fuse_files(
     image_path, cloud_path, camera_path, extrinsics_path, boxes, settings=None, out_dir=None
 ):
-    """Fuse one image + sweep pair. ``boxes``: a detector, a box file path, or a box list.
+    """Fuse one image + sweep pair. ``boxes``: a detector, a box file path
+    (:func:`read_box_file`: detections JSON, CSV or KITTI label lines; in a JSON of many
+    images, the entry of this image), or a box list.
 
     Returns ``(result_json, png_path, json_path)`` (paths None without ``out_dir``); frame
     id = the image's file stem. Distances and centres are in the camera frame
@@ -89,7 +80,7 @@ def fuse_files(
     if callable(boxes):
         box_list = list(boxes(image))
     elif isinstance(boxes, str | os.PathLike):
-        box_list = read_box_file(boxes)
+        box_list = read_box_file(boxes, image=image_path)
     else:
         box_list = list(boxes)
     result = fuse_boxes(cloud.xyz, box_list, camera, T_cam_lidar, None, settings)

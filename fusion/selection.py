@@ -10,14 +10,37 @@ best-explained first, and the points a box takes are no longer available to the 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from lidarcam.fusion.priors import class_prior
 from lidarcam.fusion.settings import FusionSettings
 
-# A selection: (indices into the reference-frame points P, depth-cue weight, score, log of
-# depth / expected depth[, a note shared with the report]).
-Selection = tuple
+
+class Selection(NamedTuple):
+    """The points chosen for one box and how clear the choice was.
+
+    Attributes:
+        index: (K,) int64 indices into the reference-frame points P.
+        depth_weight: the depth cue's weight of the chosen cluster (1: fits the box height).
+        score: its score.
+        log_depth_ratio: log of its depth / the depth the box height implies for the class.
+        runner_up_score: score of the best candidate at another depth (0: none).
+        runner_up_range_m: that candidate's nearest-surface range (NaN: none).
+        note: a remark for the report (points shared with an overlapping box), or None.
+    """
+
+    index: np.ndarray
+    depth_weight: float = 1.0
+    score: float = 0.0
+    log_depth_ratio: float = 0.0
+    runner_up_score: float = 0.0
+    runner_up_range_m: float = float("nan")
+    note: str | None = None
+
+
+EMPTY = Selection(np.zeros(0, np.int64))
 Frustum = tuple  # (idx, in_box, pts, ranges, labels, uv): see box_frustum
 
 
@@ -71,7 +94,7 @@ def assign_clusters(
     box cannot take the points of the object that occludes it).
     """
     owned = np.zeros(n_points, dtype=bool)
-    empty = (np.zeros(0, np.int64), 1.0, 0.0, 0.0)
+    empty = EMPTY
     proposals = [
         choose_cluster(fr, b, lab, fy, settings, owned)
         for fr, (b, lab, _) in zip(frusta, parsed, strict=True)
@@ -102,7 +125,7 @@ def assign_clusters(
         shared = choose_cluster(frusta[k], box, label, fy, settings, np.zeros(n_points, dtype=bool))
         strict_shared = strict_depth_weight(shared, settings)
         if strict_shared > 1.3 * strict_now and strict_shared >= 0.5:
-            result[k] = (*shared, "shares points with an overlapping box")
+            result[k] = shared._replace(note="shares points with an overlapping box")
     return result
 
 
@@ -134,9 +157,10 @@ def choose_cluster(
     """The points of the object in one box, among those not ``owned`` ((N,) bool over P).
 
     Returns:
-        (indices into P, depth-cue weight, score, log of depth / expected depth).
+        The :class:`Selection`: the chosen points, their depth cue and score, and the best
+        candidate at another depth (ambiguity).
     """
-    empty = (np.zeros(0, np.int64), 1.0, 0.0, 0.0)
+    empty = EMPTY
     if frustum is None:
         return empty
     idx, in_box, pts, ranges, labels, uv_box = frustum
@@ -184,9 +208,15 @@ def choose_cluster(
         # Too large for the class: several objects joined; split along the range.
         members = candidates[i][0]
         sub = range_split(ranges[members], 0.5)
+        if sub.max() == 0:
+            continue  # one piece along the range: nothing to split
+        # The cluster's points in the whole frustum, to count what spills out of the box.
+        spill = ranges[np.flatnonzero(free & (labels == labels[members[0]]))]
         for s_label in range(int(sub.max()) + 1):
             part = members[sub == s_label]
             if part.size >= 3:
+                r_part = ranges[part]
+                n_frustum = np.count_nonzero((spill >= r_part.min()) & (spill <= r_part.max()))
                 pp, pu = pts[part], uv_box[part]
                 f = min(max(np.ptp(pu[:, 0]) / box_w, 0.05), 1.0) * min(
                     max(np.ptp(pu[:, 1]) / box_h, 0.05), 1.0
@@ -195,13 +225,14 @@ def choose_cluster(
                     (
                         part,
                         float(part.size),
-                        float(part.size),
+                        float(max(n_frustum, part.size)),
                         float(pp[:, 2].mean()),
                         ground_extent(pp),
                         f,
                     )
                 )
     best, best_score, best_w, best_log = None, -1.0, 1.0, 0.0
+    scored = []
     for members, n, tot, z_c, ext, f in candidates:
         # Box height underestimates the object when it is truncated/occluded: only penalise
         # depths nearer than expected (ratio < 1) and far beyond it, with a soft log-normal.
@@ -212,12 +243,25 @@ def choose_cluster(
         w_size = 1.0 if n < 2 or ext <= max_extent else 0.3
         # The object fills its box; a pole or a sign in front of it does not.
         score = n * (n / tot) * w_depth * w_size * (f if n > 1 else 0.0025) ** 0.5
+        scored.append((score, members))
         if score > best_score:
             best, best_score, best_w, best_log = members, score, w_depth, log_ratio
     r = ranges[best]
     k = int(settings.near_quantile * (r.size - 1))
-    gate = float(np.partition(r, k)[k]) + max_extent
-    return idx[best[r <= gate]], best_w, float(best_score), best_log
+    near = float(np.partition(r, k)[k])
+    gate = near + max_extent
+    # The runner-up: the best candidate whose near surface is elsewhere along the ray.
+    separation = max(1.0, 0.05 * near)
+    ru_score, ru_range = 0.0, float("nan")
+    for score, members in scored:
+        if score <= ru_score or members is best:
+            continue
+        rm = ranges[members]
+        km = int(settings.near_quantile * (rm.size - 1))
+        near_m = float(np.partition(rm, km)[km])
+        if abs(near_m - near) > separation:
+            ru_score, ru_range = float(score), near_m
+    return Selection(idx[best[r <= gate]], best_w, float(best_score), best_log, ru_score, ru_range)
 
 
 def ground_extent(points: np.ndarray) -> float:

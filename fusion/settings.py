@@ -24,6 +24,8 @@ class FusionSettings:
         near_quantile: quantile of point ranges used as the nearest-surface distance.
         depth_sigma: log-depth tolerance of the box-height depth cue.
         max_overlap: a box covered more than this by nearer boxes is flagged unreliable.
+        max_sigma_m: an estimate whose distance 1-sigma exceeds this is flagged unreliable
+            (:mod:`lidarcam.fusion.uncertainty`).
         remove_ground: run the ground rejection.
         ground: ground-plane fit settings (LiDAR frame).
     """
@@ -38,5 +40,6 @@ class FusionSettings:
     near_quantile: float = 0.02
     depth_sigma: float = 0.5
     max_overlap: float = 0.5
+    max_sigma_m: float = 0.25
     remove_ground: bool = True
     ground: GroundSettings = field(default_factory=GroundSettings)

@@ -13,6 +13,8 @@ import numpy as np
 from lidarcam.fusion.priors import ClassPrior
 from lidarcam.geometry import dot3
 
+TORSO_DEPTH_M = 0.25  # chest depth of an adult: the part of a person the LiDAR sees
+
 
 def nearest_range_m(points: np.ndarray, quantile: float = 0.02) -> float:
     """Robust range (metres) from the frame origin to the nearest surface of (N, 3) points:
@@ -55,13 +57,15 @@ def _best_heading(q: np.ndarray) -> float:
     return float(np.mod(fine[int(np.argmax(_closeness(q, fine)))], np.pi / 2))
 
 
-def _extend(lo: float, hi: float, target: float) -> tuple[float, float]:
-    """Extend the visible span [lo, hi] (origin at the sensor, 0) to at least ``target``."""
+def _extend(lo: float, hi: float, target: float, centred: bool = False) -> tuple[float, float]:
+    """Extend the visible span [lo, hi] (origin at the sensor, 0) to at least ``target``:
+    away from the sensor, or about the span's middle when ``centred`` (people: the box holds
+    the swing of arms and legs around the body the LiDAR sees)."""
     if hi - lo >= target:
         return lo, hi
-    if lo >= 0:  # sensor before the span: the near edge (lo) is the visible one
+    if lo >= 0 and not centred:  # sensor before the span: the near edge (lo) is the visible one
         return lo, lo + target
-    if hi <= 0:
+    if hi <= 0 and not centred:
         return hi - target, hi
     mid = (lo + hi) / 2
     return mid - target / 2, mid + target / 2
@@ -121,7 +125,8 @@ def object_box(
     targets = np.empty(2)
     targets[length_axis] = prior.length_m
     targets[1 - length_axis] = prior.width_m
-    full = [_extend(lo, hi, t) for (lo, hi), t in zip(spans, targets, strict=True)]
+    small = max(prior.length_m, prior.width_m) < 1.0
+    full = [_extend(lo, hi, t, small) for (lo, hi), t in zip(spans, targets, strict=True)]
     if side_rays is not None:
         full = _fit_inside_rays(full, spans, axes, basis, side_rays)
     center_2d = np.array([(a + b) / 2 for a, b in full]) @ axes
@@ -132,7 +137,10 @@ def object_box(
     center = center_2d[0] * basis[0] + center_2d[1] * basis[1] + (top + bottom) / 2 * basis[2]
     # Nearest point of the box to the origin: per axis, the gap from 0 to the span.
     gaps = [max(lo, 0.0, -hi) for lo, hi in spans] + [max(bottom, 0.0, -top)]
-    return center, float(np.linalg.norm(gaps))
+    distance = float(np.linalg.norm(gaps))
+    if small:  # a person's box front is ahead of the body the LiDAR sees (arms, legs)
+        distance = max(distance - (prior.width_m - TORSO_DEPTH_M) / 2, 0.0)
+    return center, distance
 
 
 def _fit_inside_rays(full, spans, axes, basis, side_rays):
@@ -151,6 +159,11 @@ def _fit_inside_rays(full, spans, axes, basis, side_rays):
         corners = np.array([[a, b] for a in full[0] for b in full[1]]) - o
         lo_shift = spans[axis][1] - full[axis][1]  # <= 0: keep the visible points inside
         hi_shift = spans[axis][0] - full[axis][0]  # >= 0
+        # A face turned to the sensor is seen: the box never grows in front of it.
+        if spans[axis][0] - o[axis] >= 0:
+            lo_shift = max(lo_shift, spans[axis][0] - full[axis][0])
+        elif spans[axis][1] - o[axis] <= 0:
+            hi_shift = min(hi_shift, spans[axis][1] - full[axis][1])
         shift = 0.0
         for n in (n_left, n_right):
             gap = (corners @ n).min()

@@ -18,6 +18,7 @@ Nothing here imports matplotlib, OpenCV or scipy at import time.
 
 __version__ = "0.1.0"
 
+from lidarcam.batch import ItemResult, run_batch
 from lidarcam.board import Board, box_sdf, box_sdf_gradient
 from lidarcam.camera import FISHEYE_MODELS, PINHOLE_MODELS, CameraModel
 from lidarcam.clouds import (
@@ -61,6 +62,7 @@ from lidarcam.io import (
     write_text_atomic,
     write_yaml,
 )
+from lidarcam.limits import Limits, set_limits
 from lidarcam.projection import (
     Projection,
     camera_from_projection_matrix,
@@ -69,6 +71,10 @@ from lidarcam.projection import (
 )
 
 __all__ = [
+    "Limits",
+    "set_limits",
+    "ItemResult",
+    "run_batch",
     "CLOUD_SUFFIXES",
     "FISHEYE_MODELS",
     "PINHOLE_MODELS",

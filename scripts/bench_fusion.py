@@ -23,15 +23,18 @@ from lidarcam.fusion import fuse_boxes, label_boxes
 REPO = Path(__file__).resolve().parents[1]
 
 
-def udacity_baseline(points_velo, boxes, P2, R0_rect, T_cam0_velo, shrink=0.1):
+def udacity_baseline(points_velo, boxes, P2, R0_rect, T_cam0_velo, shrink=0.1, contiguous=True):
     """The Udacity SFND camera-LiDAR association, vectorised per box: project every point with
     P2 . R0_rect . Tr_velo_to_cam, keep the points inside exactly one shrunk box, distance =
-    the nearest point's range."""
+    the nearest point's range. ``contiguous=False`` multiplies by the transposed view ``M.T``
+    (on this machine's numpy ~90x slower than by a contiguous copy): the baseline as first
+    written, kept to show the difference."""
     R0 = np.eye(4)
     R0[:3, :3] = R0_rect
     M = P2 @ R0 @ T_cam0_velo
     pts = points_velo[points_velo[:, 0] > 0]  # in front of the car
-    hom = np.hstack([pts[:, :3], np.ones((len(pts), 1))]) @ M.T
+    M_T = np.ascontiguousarray(M.T) if contiguous else M.T
+    hom = np.hstack([pts[:, :3], np.ones((len(pts), 1))]) @ M_T
     uv = hom[:, :2] / hom[:, 2:3]
     inside = np.zeros((len(boxes), len(pts)), dtype=bool)
     for k, b in enumerate(boxes):
@@ -69,8 +72,9 @@ def main() -> None:
     parser.add_argument(
         "--frames",
         nargs="+",
-        default=["000000", "000001", "000002", "000114"],
-        help="frames with full sweeps",
+        default=None,
+        help="frames (default: every labelled frame with a full sweep, i.e. points behind "
+        "the car too)",
     )
     parser.add_argument("--runs", type=int, default=50)
     parser.add_argument(
@@ -78,6 +82,12 @@ def main() -> None:
     )
     args = parser.parse_args()
     ds = KittiObject(args.kitti)
+    if args.frames is None:
+        args.frames = [
+            f
+            for f in ds.frames()
+            if ds.has("label_2", f) and ds.has("velodyne", f) and (ds.velodyne(f)[:, 0] < 0).any()
+        ]
     detector = None
     if args.model:
         from lidarcam.detectors import load_detector
@@ -91,7 +101,8 @@ def main() -> None:
     )
     print(
         f"{'frame':7s} {'points':>7s} {'boxes':>5s} {'read':>15s} {'lidarcam':>15s} "
-        f"{'Udacity':>15s} {'ratio':>5s}" + (f" {'detect+fuse':>15s}" if detector else "")
+        f"{'Udacity':>15s} {'ratio':>5s} {'Udacity M.T':>15s} {'ratio':>5s}"
+        + (f" {'detect+fuse':>15s}" if detector else "")
     )
     for frame in args.frames:
         print(bench_frame(ds, frame, args.runs, detector))
@@ -110,10 +121,17 @@ def bench_frame(ds, frame, runs, detector) -> str:
         lambda: udacity_baseline(points, boxes, calib.P[2], calib.R0_rect, calib.T_cam0_velo),
         runs,
     )
+    strided = timed(
+        lambda: udacity_baseline(
+            points, boxes, calib.P[2], calib.R0_rect, calib.T_cam0_velo, contiguous=False
+        ),
+        runs,
+    )
     line = (
         f"{frame:7s} {len(points):7d} {len(boxes):5d} {read_t[0]:7.1f} ({read_t[1]:5.1f})"
         f" {ours[0]:7.1f} ({ours[1]:5.1f}) {base[0]:7.1f} ({base[1]:5.1f})"
-        f" {ours[0] / base[0]:5.2f}"
+        f" {ours[0] / base[0]:5.2f} {strided[0]:7.1f} ({strided[1]:5.1f})"
+        f" {ours[0] / strided[0]:5.2f}"
     )
     if detector is not None:
         image = ds.image(frame)

@@ -47,6 +47,7 @@ def test_cones_command_bad_settings(cones, tmp_path, rng, capsys):
 
 
 def test_kitti_command_writes_summary_csv_and_figure(tmp_path, capsys):
+    # --jobs defaults to the CPU count: frames in worker processes where there are 2+ CPUs
     assert main(["bench", "kitti", "--kitti", str(SAMPLES / "kitti"), "--out", str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary["lidar"]["by_distance"]) == {"0-10", "10-20", "20-40", "40+"}
@@ -61,3 +62,15 @@ def test_kitti_command_rejects_a_box_file(tmp_path, capsys):
     args = ["bench", "kitti", "--kitti", str(SAMPLES / "kitti"), "--boxes", "b.txt"]
     assert main([*args, "--out", str(tmp_path)]) == 2
     assert "--boxes must be 'labels'" in capsys.readouterr().err
+
+
+def test_kitti_command_in_worker_processes_equals_one_process(tmp_path):
+    base = ["bench", "kitti", "--kitti", str(SAMPLES / "kitti")]
+    for jobs in ("1", "2"):
+        assert main([*base, "--jobs", jobs, "--out", str(tmp_path / jobs)]) == 0
+    one, two = (json.loads((tmp_path / j / "summary.json").read_text()) for j in ("1", "2"))
+    assert one == two and one["frames"] == ["000114", "000134"]
+    assert (tmp_path / "1" / "objects.csv").read_text() == (
+        tmp_path / "2" / "objects.csv"
+    ).read_text()
+    assert main([*base, "--jobs", "0", "--out", str(tmp_path / "0")]) == 2

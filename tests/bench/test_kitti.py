@@ -116,15 +116,26 @@ def test_camera_ranges_beside_the_lidar():
 
 
 def test_targets_on_the_shared_labelled_frames():
-    """Car/Van/Pedestrian/Cyclist, occlusion <= 1, >= 20 points: few misses, small errors."""
-    summary = run_kitti_bench(shared_path("data", "kitti_object"), progress=False)["summary"]
+    """Car/Van/Pedestrian/Cyclist, occlusion <= 1, >= 20 points (issue 10): an estimate for
+    nearly all, small errors, no gross error flagged reliable, an honest 1-sigma."""
+    bench = run_kitti_bench(shared_path("data", "kitti_object"), progress=False)
+    summary = bench["summary"]
     stats = summary["lidar"]["all"]
     assert stats["n"] >= 15
     assert stats["share_without_estimate"] <= 0.10
-    assert stats["median_abs_distance_error_m"] <= 0.15
-    for cls in ("Car", "Van"):
-        if cls in summary["lidar"]["by_class"]:
-            assert summary["lidar"]["by_class"][cls]["median_center_error_m"] <= 0.5
+    assert stats["median_abs_distance_error_m"] <= 0.08
+    assert stats["p90_abs_distance_error_m"] <= 0.35
+    assert summary["gross_reliable"] == 0
+    assert summary["reliable_within_0_5m"] >= 0.95
+    assert 0.60 <= summary["sigma_coverage_1"] <= 0.76
+    assert summary["sigma_coverage_2"] >= 0.90
+    cars = [
+        r["center_error_m"]
+        for r in bench["rows"]
+        if r["evaluated"] and r["class"] in ("Car", "Van") and r["center_error_m"] is not None
+    ]
+    assert np.median(cars) <= 0.35
+    assert set(summary["sigma_calibration"]) >= {"all", "Car", "Pedestrian"}
 
 
 def test_bad_frame_is_listed_and_the_rest_runs(tmp_path):
@@ -175,6 +186,11 @@ def test_text_table_lists_all_groups(bench):
 
 def test_outputs_written(bench, tmp_path):
     paths = write_bench_outputs(bench, tmp_path / "out")
-    assert [p.name for p in paths] == ["summary.json", "objects.csv", "distance_error.png"]
+    assert [p.name for p in paths] == [
+        "summary.json",
+        "objects.csv",
+        "distance_error.png",
+        "distance_sigma.png",
+    ]
     assert json.loads(paths[0].read_text())["n_labels"] == bench["summary"]["n_labels"]
     assert paths[2].stat().st_size > 10000

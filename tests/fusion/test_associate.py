@@ -14,6 +14,8 @@ from lidarcam.camera import CameraModel
 from lidarcam.cli import main
 from lidarcam.errors import ConfigError, DataError
 from lidarcam.fusion.associate import FusionSettings, fuse_boxes
+from lidarcam.fusion.priors import class_prior
+from lidarcam.fusion.shape import TORSO_DEPTH_M
 from lidarcam.geometry import make_transform, transform_points
 
 # LiDAR x forward, y left, z up -> camera x right, y down, z forward.
@@ -80,7 +82,10 @@ def test_recovers_distances_and_keeps_the_occluder_points_out(rng):
     result = fuse_boxes(points, boxes, CAMERA, T_CAM_LIDAR)
     car, person = result.objects
     assert abs(car.distance_m - nearest_distance_cam(*CAR)) < 0.05
-    assert abs(person.distance_m - nearest_distance_cam(*PERSON)) < 0.05
+    # A person's label box reaches ahead of the body the LiDAR sees (arms, legs): the
+    # distance is the body's minus half the box's depth beyond the torso.
+    ahead = (class_prior("Pedestrian").width_m - TORSO_DEPTH_M) / 2
+    assert abs(person.distance_m - (nearest_distance_cam(*PERSON) - ahead)) < 0.05
     assert np.all(hit[car.point_index] == 0), "the car used points of something else"
     assert np.all(hit[person.point_index] == 1)
     assert car.n_points > 100 and person.n_points > 30
@@ -100,14 +105,71 @@ def test_shrink_baseline_is_fooled_by_the_occluder(rng):
     assert abs(ours_car.distance_m - nearest_distance_cam(*CAR)) < 0.05
 
 
-def test_box_with_no_points_and_bad_box(rng):
+def test_box_with_no_points_and_bad_boxes_get_a_reason_each(rng):
+    """Bad boxes (not finite, zero area, outside the image) and an empty one: one estimate
+    each, in order, never reliable, each with its reason; the good box is unaffected."""
     points, _ = ray_cast([CAR], rng)
-    sky = fuse_boxes(points, [(600, 0, 640, 20, "Car")], CAMERA, T_CAM_LIDAR).objects[0]
-    assert sky.distance_m is None and not sky.reliable and sky.n_points == 0
-    with pytest.raises(DataError, match=r"expected finite x1 < x2"):
-        fuse_boxes(points, [(10, 10, 5, 20)], CAMERA, T_CAM_LIDAR)
+    good = (*box_2d(*CAR), "Car")
+    boxes = [
+        (600, 0, 640, 20, "Car"),  # sky: no points
+        (10, 10, 5, 20, "Car"),  # x2 < x1
+        (10, 10, 10, 20, "Car"),  # zero width
+        (np.nan, 10, 50, 20, "Car"),  # a detector's NaN
+        (2000, 10, 2100, 50, "Car"),  # right of the 1280 px image
+        ("a", 10, 50, 20, "Car"),  # not a number
+        good,
+    ]
+    objects = fuse_boxes(points, boxes, CAMERA, T_CAM_LIDAR).objects
+    assert len(objects) == 7
+    sky, backwards, flat, nan, outside, text, car = objects
+    assert "not finite" in text.reason
+    assert sky.distance_m is None and sky.n_points == 0 and sky.reason
+    assert "zero area" in backwards.reason and "zero area" in flat.reason
+    assert "not finite" in nan.reason and "outside the 1280x480 image" in outside.reason
+    assert nan.to_json()["box_xyxy"] == [None, 10.0, 50.0, 20.0]  # JSON has no NaN
+    for obj in objects[:6]:
+        assert not obj.reliable and obj.distance_m is None and obj.distance_sigma_m is None
+        assert obj.to_json()["reason"] == obj.reason
+    alone = fuse_boxes(points, [good], CAMERA, T_CAM_LIDAR).objects[0]
+    assert car.distance_m == alone.distance_m and car.reliable
     with pytest.raises(DataError, match="NaN/inf"):
         fuse_boxes(np.full((5, 3), np.nan), [], CAMERA, T_CAM_LIDAR)
+
+
+def test_cloud_behind_the_camera_and_all_boxes_empty(rng):
+    """No point in front of the camera, or none in any box: every object has no estimate, a
+    reason and reliable false; no exception."""
+    points, _ = ray_cast([CAR], rng)
+    behind = points * np.array([-1.0, 1.0, 1.0])  # the same sweep mirrored behind the car
+    boxes = [(*box_2d(*CAR), "Car"), (100, 100, 200, 200, "Pedestrian")]
+    for cloud in (behind, np.zeros((0, 3))):
+        result = fuse_boxes(cloud, boxes, CAMERA, T_CAM_LIDAR)
+        assert len(result.projection) == 0
+        for obj in result.objects:
+            assert obj.distance_m is None and not obj.reliable
+            assert obj.reason == "no LiDAR points on the object"
+    sky = [(600, 0, 640, 10, "Car"), (700, 0, 760, 8, "Car")]
+    for obj in fuse_boxes(points, sky, CAMERA, T_CAM_LIDAR).objects:
+        assert obj.distance_m is None and not obj.reliable and obj.reason
+
+
+def test_sigmas_in_the_report_and_a_border_box_is_partial(rng):
+    """Every estimate has its 1-sigma distance and centre in the JSON; the error is within
+    2 sigma; a box cut by the image border is flagged as partial, with a larger sigma."""
+    points, _ = ray_cast([CAR], rng)
+    box = box_2d(*CAR)
+    whole = fuse_boxes(points, [(*box, "Car")], CAMERA, T_CAM_LIDAR).objects[0]
+    report = whole.to_json()
+    assert 0 < report["distance_sigma_m"] <= report["center_sigma_m"]
+    assert abs(whole.distance_m - nearest_distance_cam(*CAR)) <= 2 * whole.distance_sigma_m
+    # The same car with the image ending in its middle: the box is cut at the border.
+    narrow = CameraModel.pinhole(CAMERA.K, int((box[0] + box[2]) / 2), 480)
+    cut = (box[0], box[1], narrow.width, box[3], "Car")
+    partial = fuse_boxes(points, [cut], narrow, T_CAM_LIDAR).objects[0]
+    assert not partial.reliable and "partial box at the image border" in partial.reason
+    assert partial.distance_sigma_m > 3 * whole.distance_sigma_m
+    # The LiDAR sees on past the border: the distance is still the whole car's.
+    assert abs(partial.distance_m - nearest_distance_cam(*CAR)) < 0.1
 
 
 def test_bad_method_is_a_config_error(rng):

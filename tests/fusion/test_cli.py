@@ -143,7 +143,10 @@ def test_plate_mode_names_the_missing_flag(tmp_path, capsys):
         )
         == 2
     )
-    assert "with --kitti, --boxes must be 'labels'" in capsys.readouterr().err
+    assert "b.txt: box file not found" in capsys.readouterr().err
+    both = ["fuse", "--kitti", str(SAMPLES / "kitti"), "--frames", "000134", "--all", *out]
+    assert main(both) == 2
+    assert "give --frames ID [ID ...] or --all, not both" in capsys.readouterr().err
     assert (
         main(
             ["fuse", "--kitti", str(SAMPLES / "kitti"), "--frame", "000134"]
@@ -169,3 +172,84 @@ def test_fuse_keeps_road_classes_and_merges_cyclists_unless_all():
     assert everything.settings.classes is None
     cars = detector_from_args(parser.parse_args(["--model", "default", "--classes", "car"]))
     assert [cars.names[c] for c in cars.settings.classes] == ["car"]
+
+
+def test_a_bad_frame_is_listed_and_the_others_run(tmp_path, capsys):
+    kitti = ["fuse", "--kitti", str(SAMPLES / "kitti"), "--jobs", "1"]
+    code = main([*kitti, "--frames", "000134", "999999", "000114", "--out", str(tmp_path)])
+    assert code == 1  # some frames failed, the rest written
+    captured = capsys.readouterr()
+    assert "frame 999999 failed: " in captured.err and "999999.txt: missing" in captured.err
+    assert "2 of 3 frames fused; failed: 999999" in captured.out
+    assert {p.name for p in tmp_path.glob("*.json")} == {
+        "000134.json", "000114.json", "frames.json", "settings.json"
+    }  # fmt: skip
+    listing = json.loads((tmp_path / "frames.json").read_text())
+    assert listing["frames"] == ["000134", "000114"]
+    assert [b["frame"] for b in listing["bad_frames"]] == ["999999"]
+    assert "calib/999999.txt: missing for frame 999999" in listing["bad_frames"][0]["reason"]
+    assert main([*kitti, "--frames", "999998", "999999", "--out", str(tmp_path / "n")]) == 2
+
+
+def test_all_frames_in_worker_processes_equal_one_process(tmp_path, capsys):
+    for jobs in ("1", "2"):
+        out = tmp_path / jobs
+        args = ["fuse", "--kitti", str(SAMPLES / "kitti"), "--all", "--jobs", jobs]
+        assert main([*args, "--out", str(out)]) == 0
+    assert "2 frames fused" in capsys.readouterr().out
+    for name in ("000114.json", "000134.json", "frames.json"):
+        assert json.loads((tmp_path / "1" / name).read_text()) == json.loads(
+            (tmp_path / "2" / name).read_text()
+        )
+
+
+def test_kitti_frames_from_a_detections_json(tmp_path):
+    """What `lidarcam detect` writes for many images: each frame takes its image's entry."""
+    from lidarcam.datasets.kitti import KittiObject
+    from lidarcam.fusion import label_boxes
+
+    dataset = KittiObject(SAMPLES / "kitti")
+    images = []
+    for frame in ("000114", "000134"):
+        dets = [
+            {"box_xyxy": list(b.box_xyxy), "score": 0.9, "class_id": -1, "label": b.label}
+            for b in label_boxes(dataset.labels(frame))
+        ]
+        images.append({"image": f"elsewhere/{frame}.png", "detections": dets, "error": None})
+    (tmp_path / "detections.json").write_text(json.dumps({"images": images, "failed": 0}))
+    args = ["fuse", "--kitti", str(SAMPLES / "kitti"), "--jobs", "1", "--all"]
+    boxes = ["--boxes", str(tmp_path / "detections.json")]
+    assert main([*args, *boxes, "--out", str(tmp_path / "det")]) == 0
+    assert main([*args, "--out", str(tmp_path / "lab")]) == 0
+    for frame in ("000114", "000134"):
+        det = json.loads((tmp_path / "det" / f"{frame}.json").read_text())["objects"]
+        lab = json.loads((tmp_path / "lab" / f"{frame}.json").read_text())["objects"]
+        assert [o["score"] for o in det] == [0.9] * len(lab)
+        assert [o["distance_m"] for o in det] == [o["distance_m"] for o in lab]
+
+
+def test_fuse_a_plate_frame_from_a_csv_box_file(tmp_path):
+    from lidarcam.datasets.kitti import KittiObject
+    from lidarcam.io import write_yaml
+
+    kitti = KittiObject(SAMPLES / "kitti")
+    calib = kitti.calib("000134")
+    height, width = kitti.image("000134").shape[:2]
+    camera, _ = calib.camera(2, width, height)
+    write_yaml(tmp_path / "camera.yaml", camera.to_dict())
+    write_yaml(tmp_path / "extrinsics.yaml", {"T_cam_lidar": calib.T_cam_velo(2).tolist()})
+    car = kitti.labels("000134")[0]  # a Car about 11 m away
+    x1, y1, x2, y2 = car.box_xyxy
+    (tmp_path / "boxes.csv").write_text(f"x1,y1,x2,y2,label,score\n{x1},{y1},{x2},{y2},car,0.7\n")
+    args = [
+        "fuse",
+        "--image", str(ROOT / "image_2" / "000134.png"),
+        "--cloud", str(ROOT / "velodyne" / "000134.bin"),
+        "--camera", str(tmp_path / "camera.yaml"),
+        "--extrinsics", str(tmp_path / "extrinsics.yaml"),
+        "--boxes", str(tmp_path / "boxes.csv"),
+        "--out", str(tmp_path / "out"),
+    ]  # fmt: skip
+    assert main(args) == 0
+    (obj,) = json.loads((tmp_path / "out" / "000134.json").read_text())["objects"]
+    assert (obj["label"], obj["score"]) == ("car", 0.7) and abs(obj["distance_m"] - 11.07) < 0.4

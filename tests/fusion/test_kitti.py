@@ -19,6 +19,7 @@ from lidarcam.fusion import (
     label_boxes,
     write_frame_outputs,
 )
+from lidarcam.fusion.kitti import DetectorSpec, fuse_kitti_frames
 
 
 @pytest.fixture(scope="module")
@@ -78,3 +79,52 @@ def test_write_frame_outputs(fused, tmp_path):
     assert json.loads(json_path.read_text()) == fused.to_json()
     assert png_path.name == "000134_fusion.png" and png_path.stat().st_size > 10000
     assert not np.isnan([o["distance_m"] or 0 for o in fused.to_json()["objects"]]).any()
+
+
+def test_many_frames_a_bad_one_reported_the_rest_fused(tmp_path):
+    frames = ["000134", "999999", "000114"]
+    results = fuse_kitti_frames(SAMPLES / "kitti", frames, out_dir=tmp_path, jobs=1)
+    assert [r.item for r in results] == frames and [r.ok for r in results] == [True, False, True]
+    assert "calib/999999.txt: missing for frame 999999" in results[1].error
+    report = results[0].value["report"]
+    assert report == json.loads((tmp_path / "000134.json").read_text())
+    assert results[2].value["png"] == str(tmp_path / "000114_fusion.png")
+    assert not (tmp_path / "999999.json").exists()
+    no_files = fuse_kitti_frames(SAMPLES / "kitti", ["000134"], jobs=1)[0].value
+    assert no_files["json"] is None and no_files["report"] == report
+    with pytest.raises(DataError, match=r"nope\.json: box file not found"):
+        fuse_kitti_frames(SAMPLES / "kitti", frames, boxes=tmp_path / "nope.json")
+
+
+def test_a_box_file_frame_without_its_entry_fails_alone(tmp_path, dataset):
+    boxes = [
+        {"box_xyxy": list(b.box_xyxy), "label": b.label}
+        for b in label_boxes(dataset.labels("000134"))
+    ]
+    path = tmp_path / "detections.json"
+    path.write_text(json.dumps({"images": [{"image": "000134.png", "detections": boxes}]}))
+    ok, missing = fuse_kitti_frames(SAMPLES / "kitti", ["000134", "000114"], str(path), jobs=1)
+    assert len(ok.value["report"]["objects"]) == 15
+    assert "no detections for image 000114.png" in missing.error
+
+
+def test_detector_spec_pickles_and_loads_once_per_process(monkeypatch):
+    import pickle
+
+    import lidarcam.detectors
+
+    calls = []
+
+    def fake_load(model, **options):
+        calls.append((model, options))
+        return lambda image, **kw: [Box((0.0, 0.0, 10.0, 10.0), "car", 0.5)]
+
+    monkeypatch.setattr(lidarcam.detectors, "load_detector", fake_load)
+    spec = DetectorSpec.of("m.onnx", classes=["car", "person"], iou=0.5)
+    assert pickle.loads(pickle.dumps(spec)) == spec and hash(spec) == hash(
+        DetectorSpec.of("m.onnx", iou=0.5, classes=["car", "person"])
+    )
+    image = np.zeros((4, 4, 3), np.uint8)
+    assert spec(image) == spec(image) == [Box((0.0, 0.0, 10.0, 10.0), "car", 0.5)]
+    assert calls == [("m.onnx", {"classes": ["car", "person"], "iou": 0.5})]
+    assert spec.describe() == {"model": "m.onnx"}  # the fake has no describe()

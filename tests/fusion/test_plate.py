@@ -96,3 +96,17 @@ def test_fuse_files_is_the_kitti_fusion_in_the_camera_frame(plate, tmp_path):
     assert png.name == "000134_fusion.png" and png.stat().st_size > 10000
     with pytest.raises(ConfigError, match="boxes: expected a detector, a box file or a list"):
         fuse_files(*plate, boxes=None)
+
+
+def test_fuse_files_takes_the_images_entry_of_a_detections_json(plate, tmp_path):
+    label_boxes_file = ROOT / "label_2" / "000134.txt"
+    from_labels, _, _ = fuse_files(*plate, boxes=label_boxes_file)
+    dets = [
+        {"box_xyxy": list(b.box_xyxy), "score": 1.0, "class_id": -1, "label": b.label}
+        for b in read_box_file(label_boxes_file)
+    ]
+    report = {"images": [{"image": "other.png", "detections": []}]}
+    report["images"].append({"image": "some/where/000134.png", "detections": dets})
+    (tmp_path / "detections.json").write_text(json.dumps(report))
+    from_json, _, _ = fuse_files(*plate, boxes=tmp_path / "detections.json")
+    assert from_json == from_labels

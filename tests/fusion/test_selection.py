@@ -60,11 +60,13 @@ def test_the_car_not_the_pole_explains_the_box(rng):
     P, uv, labels, box = scene(rng)
     idx = np.arange(len(P))
     frustum = box_frustum(idx, box, P, uv, labels, inside(uv), SETTINGS)
-    chosen, weight, score, log_ratio = choose_cluster(
+    chosen, weight, score, log_ratio, runner_up, runner_up_range, note = choose_cluster(
         frustum, box, "Car", FY, SETTINGS, np.zeros(len(P), bool)
     )
     assert set(chosen.tolist()) <= set(range(200)) and chosen.size > 150
     assert weight > 0.9 and score > 0 and abs(log_ratio) < 0.1
+    # The pole in front is the runner-up, far behind in score, at its own range.
+    assert 0 < runner_up < 0.3 * score and runner_up_range < 9.0 and note is None
     owned = np.zeros(len(P), bool)
     owned[:200] = True  # the car taken by another box: the pole is what is left
     rest = choose_cluster(frustum, box, "Car", FY, SETTINGS, owned)[0]
@@ -82,6 +84,6 @@ def test_a_second_box_on_the_same_object_shares_its_points_flagged(rng):
     frusta = [box_frustum(idx, box, P, uv, labels, inside(uv), SETTINGS)] * 2
     parsed = [(box, "Car", 1.0), (box, "Car", 1.0)]
     first, second = assign_clusters(frusta, parsed, FY, SETTINGS, len(P))
-    assert len(first) == 4 and set(first[0].tolist()) <= set(range(200))
-    assert second[4] == "shares points with an overlapping box"
+    assert first.note is None and set(first.index.tolist()) <= set(range(200))
+    assert second.note == "shares points with an overlapping box"
     np.testing.assert_array_equal(second[0], first[0])

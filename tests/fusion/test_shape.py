@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lidarcam.fusion.priors import class_prior
-from lidarcam.fusion.shape import ground_basis, nearest_range_m, object_box
+from lidarcam.fusion.shape import TORSO_DEPTH_M, ground_basis, nearest_range_m, object_box
 
 UP = np.array([0.0, 0.0, 1.0])  # a LiDAR-like reference frame: x forward, y left, z up
 GROUND_Z = -1.7
@@ -59,9 +59,11 @@ def test_small_object_faces_the_sensor(rng):
         [np.full(80, 8.0), rng.uniform(-0.3, 0.3, 80), rng.uniform(GROUND_Z, 0.0, 80)]
     )
     centre, distance = object_box(points, prior, ground_basis(UP), GROUND_Z)
-    assert centre[0] == pytest.approx(8.0 + prior.length_m / 2, abs=0.05)  # extended away
+    # A person's box is centred on the body the LiDAR sees, and reaches ahead of it by half
+    # of what the box holds beyond the torso (swinging arms and legs).
+    assert centre[0] == pytest.approx(8.0, abs=0.05)
     assert centre[2] == pytest.approx((GROUND_Z + 0.0) / 2, abs=0.05)
-    assert distance == pytest.approx(8.0, abs=0.05)
+    assert distance == pytest.approx(8.0 - (prior.width_m - TORSO_DEPTH_M) / 2, abs=0.05)
 
 
 def test_unknown_ground_uses_the_class_height(rng):

@@ -1,0 +1,156 @@
+"""How far off an object's distance and centre may be, and when to trust them.
+
+Every estimate carries a 1-sigma ``distance_sigma_m`` and ``center_sigma_m`` built from what
+the frame says about it, as independent error terms added in quadrature:
+
+- **sampling**: the spacing of the LiDAR points on the object (its range times the angle
+  between neighbouring points, measured from the points in the box), plus the range noise;
+  the nearest surface can fall between two beams;
+- **completion**: the part of the object the class's size has to supply (a tenth of the
+  class's length and width, more for the centre, which is mostly completion);
+- **partial box**: a box cut by the image border hides part of the object, whose nearest
+  point may lie outside the image: up to half the class's length;
+- **occluder in front**: points nearer than the object cover part of the box: the visible
+  part may be the wrong one;
+- **ambiguity**: another cluster at another depth explains the box almost as well: the gap
+  between the two, weighted by how close their scores are; or the chosen points are more
+  than one object (shared with another box, or spread deeper than the object is long): their
+  range spread;
+- **depth cue**: the box height implies a depth for the class; when the chosen cluster
+  disagrees with it, part of that disagreement is an error;
+- **few points**: fewer points than the box's point density leads one to expect for an
+  object of its size.
+
+An estimate is ``reliable`` when nothing rules it out (no points, too few points, a box
+mostly hidden by nearer ones, depth contradicting the box size, points shared with a
+neighbour) *and* its ``distance_sigma_m`` is at most ``max_sigma_m``; otherwise the reason
+names the largest error terms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lidarcam.fusion.priors import ClassPrior
+
+# The global constants of the model (not per class): the LiDAR's range noise, the share of
+# the point spacing by which the nearest surface is missed, the weight of the depth cue's
+# disagreement, and how sharply a runner-up cluster's score turns into a chance of being right.
+RANGE_NOISE_M = 0.02
+SPACING_SHARE = 0.25
+DEPTH_SHARE = 0.25
+AMBIGUITY_POWER = 6.0
+PARTIAL_SHARE = 0.5
+OCCLUDER_SHARE = 0.1
+PERSON_SHARE = 0.2  # of a person's box width: where the limbs are
+RIGID_SHARE = 0.005  # of a rigid object's length: its near face is seen
+
+REASONS = {
+    "partial": "partial box at the image border",
+    "occluder": "occluder in front",
+    "ambiguous": "ambiguous clusters",
+    "sparse": "too few points for the range",
+    "depth": "LiDAR depth and box size disagree",
+    "sampling": "sparse points at this range",
+    "completion": "object mostly unseen",
+}
+
+
+@dataclass(frozen=True)
+class ObjectDiagnostics:
+    """What the fusion saw of one object (the inputs of :func:`object_sigmas`).
+
+    Attributes:
+        n_points: points used for the object.
+        range_m: its estimated nearest-surface range (metres).
+        spacing_rad: angle between neighbouring LiDAR points in the box (radians).
+        log_depth_ratio: log of its depth / the depth its box height implies for the class.
+        runner_up_ratio: score of the best candidate at another depth / the chosen one's.
+        runner_up_gap_m: that candidate's range minus the chosen one's (NaN: none).
+        front_share: share of the box's non-ground points nearer than the object by 0.5 m+.
+        border: the box touches the image border.
+        expected_points: points the box's density promises for an object filling it.
+        range_spread_m: 10-90 % spread of the object's point ranges (metres).
+        shared: most of its points also lie in an overlapping box (one cluster, two boxes).
+    """
+
+    n_points: int
+    range_m: float
+    spacing_rad: float
+    log_depth_ratio: float
+    runner_up_ratio: float
+    runner_up_gap_m: float
+    front_share: float
+    border: bool
+    expected_points: float
+    range_spread_m: float = 0.0
+    shared: bool = False
+
+    def to_json(self) -> dict:
+        return {
+            k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+            for k, v in self.__dict__.items()
+        }
+
+
+def error_terms(diag: ObjectDiagnostics, prior: ClassPrior) -> dict[str, float]:
+    """The 1-sigma distance error terms (metres) of one object, by name (see the module)."""
+    r = max(diag.range_m, 0.1)
+    spacing_m = r * diag.spacing_rad
+    size = float(np.hypot(prior.length_m, prior.width_m))
+    # A rigid box (a car) shows its near face; the box of a person (narrower than 1 m: people,
+    # riders) holds swinging arms and legs around the body the LiDAR sees.
+    person = prior.width_m < 1.0
+    terms = {
+        "sampling": float(np.hypot(RANGE_NOISE_M, SPACING_SHARE * spacing_m)),
+        "completion": (PERSON_SHARE * prior.width_m) if person else RIGID_SHARE * prior.length_m,
+        "partial": PARTIAL_SHARE * prior.length_m if diag.border else 0.0,
+        "occluder": OCCLUDER_SHARE * diag.front_share * size,
+        "ambiguous": 0.0,
+        "depth": 0.0,
+        "sparse": 0.0,
+    }
+    if np.isfinite(diag.runner_up_gap_m) and diag.runner_up_ratio > 0:
+        rho = min(diag.runner_up_ratio, 1.0) ** AMBIGUITY_POWER
+        terms["ambiguous"] = rho / (1.0 + rho) * abs(diag.runner_up_gap_m)
+    # Points shared with another box, or a visible surface deeper than the object is long:
+    # more than one object, and the nearest surface may be the other's, anywhere in the spread.
+    if diag.shared or diag.range_spread_m > max(prior.length_m, prior.width_m):
+        terms["ambiguous"] = max(terms["ambiguous"], diag.range_spread_m)
+    # The box height's depth is known to about the class's height spread; beyond it, part of
+    # the disagreement is ours.
+    excess = max(abs(diag.log_depth_ratio) - 2 * prior.height_sd_m / prior.height_m, 0.0)
+    terms["depth"] = DEPTH_SHARE * r * (1.0 - np.exp(-excess))
+    if diag.expected_points > 0:
+        deficit = max(1.0 - diag.n_points / diag.expected_points, 0.0)
+        terms["sparse"] = deficit * spacing_m
+    return terms
+
+
+def object_sigmas(
+    diag: ObjectDiagnostics, prior: ClassPrior
+) -> tuple[float, float, dict[str, float]]:
+    """(distance_sigma_m, center_sigma_m, error terms) of one object."""
+    terms = error_terms(diag, prior)
+    distance = float(np.sqrt(sum(v * v for v in terms.values())))
+    # The centre is the visible surface completed by the class's size: its own term is the
+    # unseen part of the object, 3 % of its length, more when few points cross it (the
+    # heading of the box is then a guess).
+    spacing_m = max(diag.range_m, 0.1) * diag.spacing_rad
+    size = float(np.hypot(prior.length_m, prior.width_m))
+    unseen = prior.length_m * (0.03 + 2.0 * spacing_m / size)
+    center = float(np.hypot(distance, unseen))
+    return distance, center, terms
+
+
+def sigma_reasons(terms: dict[str, float], sigma_m: float, max_sigma_m: float) -> list[str]:
+    """When ``sigma_m`` exceeds ``max_sigma_m``: the reasons of its largest terms (those
+    holding at least a quarter of the variance), largest first; else none."""
+    if sigma_m <= max_sigma_m:
+        return []
+    total = sigma_m * sigma_m
+    big = sorted(((v, k) for k, v in terms.items() if v * v >= 0.25 * total), reverse=True)
+    names = [REASONS[k] for _, k in big] or [REASONS["sampling"]]
+    return [f"{', '.join(names)} (1-sigma {sigma_m:.2f} m)"]

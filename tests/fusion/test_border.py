@@ -1,0 +1,67 @@
+"""Boxes cut by the image border: which sides, the points past it, the object followed there."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lidarcam.camera import CameraModel
+from lidarcam.fusion.border import (
+    beyond_border_points,
+    border_sides,
+    extend_past_border,
+)
+
+CAMERA = CameraModel.pinhole([[500, 0, 320], [0, 500, 240], [0, 0, 1]], 640, 480)
+
+
+def test_border_sides():
+    assert border_sides((0.0, 10, 100, 200), CAMERA) == (True, False)
+    assert border_sides((300, 10, 639.5, 200), CAMERA) == (False, True)
+    assert border_sides((50, 10, 100, 200), CAMERA) == (False, False)
+    assert border_sides((1.0, 10, 639.0, 200), CAMERA) == (True, True)
+
+
+def test_points_past_the_border_in_front_only():
+    # Camera frame = LiDAR frame here: x right, y down, z forward.
+    points = np.array(
+        [
+            [0.0, 0.0, 10.0],  # centre of the image: not past the border
+            [-10.0, 0.0, 5.0],  # far left of the image, in front
+            [10.0, 0.0, 5.0],  # far right
+            [-10.0, 0.0, -5.0],  # behind the camera
+            [-10.0, 20.0, 5.0],  # left, but below the image rows
+        ]
+    )
+    uv, index = beyond_border_points(points, np.eye(4), CAMERA, 0.1)
+    assert index.tolist() == [1, 2]
+    assert uv[0, 0] < 0 and uv[1, 0] >= CAMERA.width
+    distorted = CameraModel.pinhole(CAMERA.K, 640, 480, D=[0.01, 0, 0, 0, 0])
+    assert beyond_border_points(points, np.eye(4), distorted, 0.1)[1].size == 0
+
+
+def test_extend_past_border_takes_the_same_object_only():
+    """A wall-like object whose left part lies past the image's left edge: its points there are
+    taken (same cluster, in the box's rows), a farther wall past the edge is not."""
+    rng = np.random.default_rng(3)
+    inside = np.column_stack(
+        [rng.uniform(0.0, 1.0, 200), rng.uniform(-0.5, 0.5, 200), np.full(200, 5.0)]
+    )
+    past_own = np.column_stack(
+        [rng.uniform(-2.0, 0.0, 200), rng.uniform(-0.5, 0.5, 200), np.full(200, 5.0)]
+    )
+    past_far = np.column_stack(
+        [rng.uniform(-9.0, -7.0, 50), rng.uniform(-0.5, 0.5, 50), np.full(50, 30.0)]
+    )
+    beyond = np.vstack([past_own, past_far])
+    uv = np.column_stack([np.full(len(beyond), -10.0), np.full(len(beyond), 240.0)])
+    box = (0.0, 200.0, 100.0, 280.0)
+
+    def cluster(q):
+        return np.floor(q[:, 2] / 5.0).astype(np.int64)  # by depth: 5 m apart = two objects
+
+    more = extend_past_border(inside, beyond, uv, box, CAMERA, 4.0, cluster)
+    assert set(more.tolist()) == set(range(200))
+    assert (
+        extend_past_border(inside, beyond, uv, (50.0, 200, 100, 280), CAMERA, 4.0, cluster).size
+        == 0
+    )

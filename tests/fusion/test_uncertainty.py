@@ -1,0 +1,87 @@
+"""The per-object error model: each term grows with what it measures; reasons name the
+largest terms only when the sigma is too large."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lidarcam.fusion.priors import class_prior
+from lidarcam.fusion.uncertainty import (
+    REASONS,
+    ObjectDiagnostics,
+    error_terms,
+    object_sigmas,
+    sigma_reasons,
+)
+
+CAR = class_prior("Car")
+PERSON = class_prior("Pedestrian")
+CLEAN = ObjectDiagnostics(
+    n_points=300,
+    range_m=15.0,
+    spacing_rad=0.003,
+    log_depth_ratio=0.0,
+    runner_up_ratio=0.0,
+    runner_up_gap_m=float("nan"),
+    front_share=0.0,
+    border=False,
+    expected_points=300.0,
+)
+
+
+def _with(**kw) -> ObjectDiagnostics:
+    return ObjectDiagnostics(**{**CLEAN.__dict__, **kw})
+
+
+def test_a_clean_near_car_is_certain_and_reliable():
+    sigma_d, sigma_c, terms = object_sigmas(CLEAN, CAR)
+    assert 0.02 < sigma_d < 0.1 and sigma_c > sigma_d
+    assert terms["partial"] == terms["ambiguous"] == terms["occluder"] == 0.0
+    assert sigma_reasons(terms, sigma_d, 0.25) == []
+
+
+@pytest.mark.parametrize(
+    ("change", "term"),
+    [
+        ({"range_m": 60.0}, "sampling"),
+        ({"border": True}, "partial"),
+        ({"front_share": 0.6}, "occluder"),
+        ({"runner_up_ratio": 0.95, "runner_up_gap_m": 4.0}, "ambiguous"),
+        ({"log_depth_ratio": 0.8}, "depth"),
+        ({"n_points": 30}, "sparse"),
+    ],
+)
+def test_each_term_grows_with_its_cause(change, term):
+    base = error_terms(CLEAN, CAR)[term]
+    worse = error_terms(_with(**change), CAR)[term]
+    assert worse > base
+    assert object_sigmas(_with(**change), CAR)[0] > object_sigmas(CLEAN, CAR)[0]
+
+
+def test_a_distant_runner_up_barely_counts():
+    weak = error_terms(_with(runner_up_ratio=0.3, runner_up_gap_m=10.0), CAR)["ambiguous"]
+    close = error_terms(_with(runner_up_ratio=0.95, runner_up_gap_m=10.0), CAR)["ambiguous"]
+    assert weak < 0.01 < 1.0 < close
+
+
+def test_people_carry_their_box_completion():
+    assert error_terms(CLEAN, PERSON)["completion"] > 3 * error_terms(CLEAN, CAR)["completion"]
+
+
+def test_shared_points_are_ambiguous_by_their_spread():
+    terms = error_terms(_with(shared=True, range_spread_m=0.7), PERSON)
+    assert terms["ambiguous"] == pytest.approx(0.7)
+
+
+def test_reasons_name_the_largest_terms():
+    terms = error_terms(_with(border=True), CAR)
+    sigma = object_sigmas(_with(border=True), CAR)[0]
+    (reason,) = sigma_reasons(terms, sigma, 0.25)
+    assert reason.startswith(REASONS["partial"]) and f"{sigma:.2f} m" in reason
+    assert sigma_reasons(terms, sigma, max_sigma_m=10.0) == []
+
+
+def test_diagnostics_json_has_no_nan():
+    assert CLEAN.to_json()["runner_up_gap_m"] is None
+    assert np.isfinite(CLEAN.to_json()["range_m"])

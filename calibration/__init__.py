@@ -21,7 +21,7 @@ The names are imported on first use (PEP 562), so importing the package (and bui
 
 from __future__ import annotations
 
-import importlib
+from lidarcam.lazy import lazy_exports
 
 # public name -> the module (of this package) that defines it
 _WHERE = {
@@ -93,15 +93,4 @@ _WHERE = {
 
 __all__ = sorted(_WHERE)
 
-
-def __getattr__(name: str):
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)

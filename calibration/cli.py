@@ -29,12 +29,40 @@ def add_calibrate(subparsers) -> None:
         help="capture folder: images/, clouds/ (or pcd/), "
         "camera.yaml, board.yaml; the other options override its parts",
     )
+    p.add_argument(
+        "--bag",
+        type=Path,
+        help="a recording (ROS 1/2 bag or stamped folder): its still periods are extracted "
+        "to a temporary capture folder (as `lidarcam extract --mode calibration`), then "
+        "calibrated; needs --image-topic, --cloud-topic, --board and --camera-info-topic "
+        "or --camera",
+    )
+    from lidarcam.datasets.recordings.cli import add_recording_options
+
+    add_recording_options(p, required=False)
     p.add_argument("--images", help="image directory, glob or file")
     p.add_argument("--clouds", help="cloud directory or glob (e.g. 'pcd/*_full.pcd')")
     p.add_argument("--camera", type=Path, help="camera.yaml (ROS camera_info or OpenCV YAML)")
     p.add_argument("--board", type=Path, help="board.yaml")
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--export", default="", help="comma list of extra exports: kitti, ros")
+    p.add_argument(
+        "--export",
+        default="",
+        help="comma list of extra exports: kitti (calib_velo_to_cam.txt with R:/T: lines and "
+        "calib_Tr_velo_to_cam.txt with the object benchmark's Tr_velo_to_cam: line), ros "
+        "(static_transform_publisher.txt)",
+    )
+    p.add_argument(
+        "--parent-frame",
+        default="lidar",
+        help="ROS export: the LiDAR's frame id (the parent of the published transform)",
+    )
+    p.add_argument(
+        "--child-frame",
+        default="camera",
+        help="ROS export: the camera's frame id; T_cam_lidar's camera frame is the OpenCV "
+        "optical frame (x right, y down, z forward), e.g. camera_color_optical_frame",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the charts")
     p.add_argument("--no-overlays", action="store_true", help="skip the per-image overlays")
     p.add_argument("--no-loo", action="store_true", help="skip leave-one-out errors")
@@ -79,6 +107,8 @@ def run_calibrate(args) -> int:
     from .pipeline import calibrate
     from .settings import CalibrationSettings
 
+    if getattr(args, "bag", None) is not None:
+        return _run_calibrate_bag(args)
     images, clouds, camera, board = args.images, args.clouds, args.camera, args.board
     if args.folder is not None:
         from lidarcam.datasets.captures import find_capture_folder
@@ -104,7 +134,13 @@ def run_calibrate(args) -> int:
     unknown = exports - {"kitti", "ros"}
     if unknown:
         raise ConfigError(f"--export: unknown {sorted(unknown)}, expected kitti and/or ros")
+    from .exports import check_frame_id
+
+    check_frame_id(args.parent_frame, "--parent-frame")
+    check_frame_id(args.child_frame, "--child-frame")
     settings = CalibrationSettings(
+        ros_parent_frame=args.parent_frame,
+        ros_child_frame=args.child_frame,
         leave_one_out=not args.no_loo,
         figures=not args.no_figures,
         overlays=not args.no_overlays,
@@ -126,6 +162,7 @@ def run_calibrate(args) -> int:
         lidar = settings.lidar if settings.lidar is not None else LidarBoardSettings()
         settings = replace(settings, lidar=replace(lidar, beam_divergence_rad=args.beam_divergence))
     result = calibrate(images, clouds, camera, board, args.out, settings)
+    outputs = list(result.outputs)
     rep = result.report
     mean = rep.mean
 
@@ -161,5 +198,44 @@ def run_calibrate(args) -> int:
         )
     for w in rep.warnings:
         print(f"warning: {w}")
-    print(f"wrote {args.out / 'extrinsics.yaml'} and {args.out / 'report.json'}")
+    names = []
+    for p in outputs:
+        try:
+            names.append(str(Path(p).relative_to(args.out)))
+        except ValueError:
+            names.append(str(p))
+    print(f"wrote {len(names)} files in {args.out}: {', '.join(names)}")
     return 0
+
+
+def _run_calibrate_bag(args) -> int:
+    """``calibrate --bag``: extract the still captures to a temporary folder, then run."""
+    import tempfile
+
+    from lidarcam.datasets.recordings.cli import recording_settings
+    from lidarcam.errors import ConfigError
+
+    from .recordings import extract_calibration
+
+    if not args.image_topic or not args.cloud_topic or args.board is None:
+        raise ConfigError("calibrate --bag needs --image-topic, --cloud-topic and --board")
+    topics, pairing = recording_settings(args)
+    with tempfile.TemporaryDirectory(prefix="lidarcam_captures_") as tmp:
+        from lidarcam.datasets.recordings import StillSettings
+
+        rep = extract_calibration(
+            args.bag, topics, tmp, args.board, StillSettings(), pairing, progress=True
+        )
+        print(f"{args.bag}: {len(rep['captures'])} still periods extracted")
+        camera = args.camera or (Path(tmp) / "camera.yaml")
+        if not Path(camera).is_file():
+            raise ConfigError("calibrate --bag: give --camera-info-topic or --camera")
+        args.bag, args.folder = None, None
+        args.images, args.clouds = str(Path(tmp) / "images"), str(Path(tmp) / "clouds")
+        args.camera, args.board = Path(camera), Path(tmp) / "board.yaml"
+        if not args.out.exists():
+            args.out.mkdir(parents=True)
+        from lidarcam.io import write_json
+
+        write_json(args.out / "extract_report.json", rep)
+        return run_calibrate(args)

@@ -29,6 +29,8 @@ SUBCOMMANDS = [
     ("", "lidarcam.fusion.cli", "add_fuse"),
     ("", "lidarcam.fusion.cli", "add_project"),
     ("", "lidarcam.detectors.cli", "add_detect"),
+    ("", "lidarcam.datasets.recordings.cli", "add_info"),
+    ("", "lidarcam.calibration.recordings_cli", "add_extract"),
     ("bench", "lidarcam.bench.cli", "add_bench_kitti"),
     ("bench", "lidarcam.bench.cli", "add_bench_cones"),
 ]

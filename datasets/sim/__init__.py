@@ -13,6 +13,7 @@ Public API::
 Modules: ``settings`` (SimSettings, random streams), ``lidar_models`` (data-sheet scan
 patterns), ``raycast`` (planar scene, ray casting), ``scene`` (extrinsic, room, board poses),
 ``sweep`` (one LiDAR sweep), ``render`` (camera images), ``simulator`` (runs and files),
+``moving`` (a moving plate: skewed sweeps with per-point times, for motion compensation),
 ``cli`` (``lidarcam simulate``).
 
 The names load on first use (:pep:`562`): the ``lidarcam simulate`` parser imports this
@@ -21,8 +22,9 @@ package, and ``lidarcam --help`` must not pay for importing scipy.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from lidarcam.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from lidarcam.datasets.sim.lidar_models import (
@@ -30,6 +32,13 @@ if TYPE_CHECKING:
         LidarModel,
         get_lidar_model,
         scan_directions,
+    )
+    from lidarcam.datasets.sim.moving import (
+        MovingScene,
+        MovingSettings,
+        MovingSweep,
+        simulate_moving,
+        simulate_moving_scene,
     )
     from lidarcam.datasets.sim.render import default_camera
     from lidarcam.datasets.sim.scene import count_board_rings, sample_board_poses
@@ -50,6 +59,11 @@ _HOMES = {
     "LidarModel": "lidar_models",
     "get_lidar_model": "lidar_models",
     "scan_directions": "lidar_models",
+    "MovingScene": "moving",
+    "MovingSettings": "moving",
+    "MovingSweep": "moving",
+    "simulate_moving": "moving",
+    "simulate_moving_scene": "moving",
     "default_camera": "render",
     "count_board_rings": "scene",
     "sample_board_poses": "scene",
@@ -69,6 +83,9 @@ __all__ = [
     "ACFR_BOARD",
     "LIDAR_MODELS",
     "LidarModel",
+    "MovingScene",
+    "MovingSettings",
+    "MovingSweep",
     "SimCapture",
     "SimResult",
     "SimScene",
@@ -81,19 +98,10 @@ __all__ = [
     "sample_board_poses",
     "scan_directions",
     "simulate_captures",
+    "simulate_moving",
+    "simulate_moving_scene",
     "simulate_scene",
     "simulate_sweep",
 ]
 
-
-def __getattr__(name: str):
-    home = _HOMES.get(name)
-    if home is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _HOMES)

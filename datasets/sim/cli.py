@@ -106,7 +106,54 @@ def add_simulate(subparsers) -> None:
     p.add_argument("--blur", type=float, default=0.8, help="image blur sigma (pixels)")
     p.add_argument("--pixel-noise", type=float, default=2.0, help="pixel noise sigma (grey levels)")
     p.add_argument("--supersample", type=int, default=3, help="rays per pixel per axis at edges")
+    g = p.add_argument_group(
+        "moving plate",
+        "with --speed-mps or --yaw-rate-dps: consecutive sweeps of a plate driving down a street "
+        "of cars (clouds/sweepK.pcd with per-point time, the camera triggered mid-sweep, the "
+        "trajectory and the cars' true boxes in ground_truth.yaml) instead of checkerboard "
+        "captures; uses --lidar, --camera, --noise, --seed, --out, --overwrite, --no-images",
+    )
+    g.add_argument("--speed-mps", type=float, default=None, help="forward speed (m/s), e.g. 15")
+    g.add_argument(
+        "--yaw-rate-dps", type=float, default=None, help="yaw rate (deg/s, + = left), e.g. 30"
+    )
+    g.add_argument("--sweeps", type=int, default=3, help="consecutive sweeps (moving plate)")
+    g.add_argument(
+        "--camera-phase",
+        type=float,
+        default=0.5,
+        help="camera exposure as a fraction of the sweep period after the sweep start",
+    )
     p.set_defaults(func=run_simulate)
+
+
+def run_moving(args) -> int:
+    from lidarcam.datasets.sim.moving import MovingSettings, simulate_moving
+    from lidarcam.errors import ConfigError
+
+    if (Path(args.out) / "ground_truth.yaml").exists() and not args.overwrite:
+        raise ConfigError(
+            f"{args.out}: already holds a simulation (pass --overwrite to replace it)"
+        )
+    settings = MovingSettings(
+        lidar=args.lidar,
+        camera=args.camera,
+        speed_mps=args.speed_mps or 0.0,
+        yaw_rate_dps=args.yaw_rate_dps or 0.0,
+        n_sweeps=args.sweeps,
+        camera_phase=args.camera_phase,
+        range_noise_m=args.noise,
+        seed=args.seed,
+        render_images=not args.no_images,
+    )
+    truth = simulate_moving(settings, args.out, overwrite=args.overwrite)
+    n_boxes = [len(s["cars_in_image"]) for s in truth["sweeps"]]
+    print(
+        f"simulate: {len(truth['sweeps'])} sweeps of a plate at {settings.speed_mps:g} m/s, "
+        f"{settings.yaw_rate_dps:g} deg/s ({settings.lidar}, {settings.camera}) in {args.out}; "
+        f"cars in the image per sweep {n_boxes}"
+    )
+    return 0
 
 
 def run_simulate(args) -> int:
@@ -114,6 +161,11 @@ def run_simulate(args) -> int:
     from lidarcam.datasets.sim.simulator import ACFR_BOARD, holds_simulation, simulate_captures
     from lidarcam.errors import ConfigError
 
+    if (
+        getattr(args, "speed_mps", None) is not None
+        or getattr(args, "yaw_rate_dps", None) is not None
+    ):
+        return run_moving(args)
     if args.settings:
         settings = settings_from_file(args.settings)
     else:

@@ -55,9 +55,16 @@ def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
     out = tmp_path / "out"
     rc = main(
         ["calibrate", "--folder", str(sim_folder), "--out", str(out), "--export", "kitti,ros"]
+        + ["--parent-frame", "velodyne", "--child-frame", "cam0_optical"]
     )
     assert rc == 0
-    assert "used 8 of 8 captures" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "used 8 of 8 captures" in printed
+    last = printed.strip().splitlines()[-1]
+    for name in ("extrinsics.yaml", "report.json", "static_transform_publisher.txt"):
+        assert name in last  # the last line lists every file written
+    ros = (out / "static_transform_publisher.txt").read_text()
+    assert "velodyne cam0_optical" in ros and "--child-frame-id cam0_optical" in ros
     truth = read_ground_truth(sim_folder)["T_cam_lidar"]
     ext = read_yaml(out / "extrinsics.yaml")
     dt, dr = transform_difference(np.array(ext["T_cam_lidar"]), truth)

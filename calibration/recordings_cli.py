@@ -1,0 +1,93 @@
+"""``lidarcam extract BAG|FOLDER --mode calibration|frames``: capture folders out of a
+recording (here, beside the board detection the calibration mode needs)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_extract(subparsers) -> None:
+    from lidarcam.datasets.recordings.cli import add_recording_options
+
+    p = subparsers.add_parser(
+        "extract",
+        help="captures (calibration) or synchronised frames (fusion) out of a bag or folder",
+        description=(
+            "calibration: one capture per period the board is held still (image corners "
+            "moving < 1 px between images, the LiDAR stable), in the folder format "
+            "`lidarcam calibrate --folder` reads (images/, clouds/, camera.yaml from "
+            "CameraInfo, board.yaml); OUT/extract_report.json lists each still period and "
+            "why other stretches were skipped. frames: every image paired with the nearest "
+            "sweep within the tolerance, de-skewed to the image's stamp (unless "
+            "--no-deskew); OUT/frames.json and OUT/pairing.png (residual histogram)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("recording", type=Path, help="BAG (.bag, .db3, .mcap, ROS 2 folder) or FOLDER")
+    add_recording_options(p)
+    p.add_argument("--mode", choices=("calibration", "frames"), required=True)
+    p.add_argument("--board", type=Path, help="board.yaml (calibration mode)")
+    p.add_argument("--no-deskew", action="store_true", help="frames: write the sweeps as they are")
+    p.add_argument(
+        "--max-corner-motion-px", type=float, default=1.0, help="calibration: still threshold"
+    )
+    p.add_argument(
+        "--min-still-s", type=float, default=0.5, help="calibration: shortest still period"
+    )
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=run_extract)
+
+
+def run_extract(args) -> int:
+    from lidarcam.datasets.recordings.cli import recording_settings
+    from lidarcam.errors import ConfigError
+
+    topics, pairing = recording_settings(args)
+    if args.mode == "frames":
+        from lidarcam.datasets.recordings import extract_frames
+        from lidarcam.datasets.recordings.frame_deskew import OdometryDeskew
+
+        hook = None if args.no_deskew else OdometryDeskew()
+        rep = extract_frames(args.recording, topics, args.out, pairing, hook, progress=True)
+        written = sum(f["written"] for f in rep["frames"])
+        s = rep["pairing"]
+        med = s["residual_median_s"]
+        print(
+            f"{written} frames written ({s['unpaired_images']} images unpaired; tolerance "
+            f"{s['tolerance_s'] * 1e3:.1f} ms; median residual "
+            f"{'n/a' if med is None else f'{med * 1e3:+.1f} ms'})"
+        )
+        for note in (hook.notes if hook else [])[:5]:
+            print(f"  note: {note}")
+    else:
+        if args.board is None:
+            raise ConfigError("extract --mode calibration needs --board board.yaml")
+        from lidarcam.datasets.recordings import StillSettings
+
+        from .recordings import extract_calibration
+
+        still = StillSettings(
+            max_corner_motion_px=args.max_corner_motion_px, min_still_s=args.min_still_s
+        )
+        rep = extract_calibration(
+            args.recording, topics, args.out, args.board, still, pairing, progress=True
+        )
+        t0 = min([c["start_s"] for c in rep["captures"]] + [s["start_s"] for s in rep["skipped"]])
+        print(
+            f"{len(rep['captures'])} still periods -> captures ({rep['images']} images, "
+            f"{rep['sweeps']} sweeps)"
+        )
+        for c in rep["captures"]:
+            print(
+                f"  {c['id']}: {c['start_s'] - t0:8.2f} .. {c['end_s'] - t0:8.2f} s, "
+                f"{c['images']} images, image - sweep {c['residual_s'] * 1e3:+.1f} ms"
+            )
+        for s in rep["skipped"]:
+            print(f"  skipped {s['start_s'] - t0:8.2f} .. {s['end_s'] - t0:8.2f} s: {s['reason']}")
+    for p in rep.get("problems", [])[:10]:
+        print(f"warning: {p}")
+    if rep.get("broken"):
+        print(f"warning: {rep['broken']}")
+    print(f"wrote {args.out}")
+    return 0

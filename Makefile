@@ -29,4 +29,4 @@ format: setup
 	$(BIN)/ruff check --fix .
 
 clean:
-	rm -rf $(DEMO_OUT) .pytest_cache
+	rm -rf $(DEMO_OUT) $(DEMO_OUT).prev $(DEMO_OUT).failed .pytest_cache

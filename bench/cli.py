@@ -81,7 +81,9 @@ def run(args: argparse.Namespace) -> int:
     """``lidarcam bench cones``: run the benchmark, write its files, print the table."""
     from lidarcam.bench.cone_settings import ConeBenchSettings
     from lidarcam.bench.cones import format_table, run_cone_bench
+    from lidarcam.outputs import check_out_path, output_folder
 
+    check_out_path(args.out)  # before any work
     try:
         settings = ConeBenchSettings(
             bins_m=args.bins,
@@ -92,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
         )
     except (TypeError, ValueError) as exc:
         raise ConfigError(str(exc)) from exc
-    summary = run_cone_bench(args.tables, args.out, settings)
+    with output_folder(args.out) as tmp:  # OUT whole or not at all; the old one -> OUT.prev
+        summary = run_cone_bench(args.tables, tmp, settings)
     print(format_table(summary))
     print(f"wrote {', '.join(summary['outputs'])} to {args.out}")
     return 0
@@ -145,7 +148,9 @@ def run_bench_kitti(args) -> int:
         run_kitti_bench,
         write_bench_outputs,
     )
+    from lidarcam.outputs import check_out_path, output_folder
 
+    check_out_path(args.out)  # before any work
     if args.boxes not in (None, "labels"):
         raise ConfigError("bench kitti: --boxes must be 'labels' (or use --model)")
     detector = detector_spec_from_args(args)
@@ -167,7 +172,8 @@ def run_bench_kitti(args) -> int:
         camera_range,
         jobs=args.jobs,
     )
-    paths = write_bench_outputs(bench, args.out)
+    with output_folder(args.out) as tmp:  # OUT whole or not at all; the old one -> OUT.prev
+        paths = [args.out / Path(p).relative_to(tmp) for p in write_bench_outputs(bench, tmp)]
     summary = bench["summary"]
     print(
         f"{summary['n_evaluated']} scored objects of {summary['n_labels']} labels, "

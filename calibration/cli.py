@@ -103,10 +103,12 @@ def run_calibrate(args) -> int:
     from dataclasses import replace
 
     from lidarcam.errors import ConfigError
+    from lidarcam.outputs import check_out_path, output_folder
 
     from .pipeline import calibrate
     from .settings import CalibrationSettings
 
+    check_out_path(args.out)  # before any work
     if getattr(args, "bag", None) is not None:
         return _run_calibrate_bag(args)
     images, clouds, camera, board = args.images, args.clouds, args.camera, args.board
@@ -161,8 +163,14 @@ def run_calibrate(args) -> int:
 
         lidar = settings.lidar if settings.lidar is not None else LidarBoardSettings()
         settings = replace(settings, lidar=replace(lidar, beam_divergence_rad=args.beam_divergence))
-    result = calibrate(images, clouds, camera, board, args.out, settings)
-    outputs = list(result.outputs)
+    with output_folder(args.out) as tmp:  # OUT whole or not at all; the old one -> OUT.prev
+        result = calibrate(images, clouds, camera, board, tmp, settings)
+        outputs = list(result.outputs)
+        extract_report = getattr(args, "extract_report", None)
+        if extract_report is not None:  # calibrate --bag
+            from lidarcam.io import write_json
+
+            outputs.append(write_json(tmp / "extract_report.json", extract_report))
     rep = result.report
     mean = rep.mean
 
@@ -201,7 +209,7 @@ def run_calibrate(args) -> int:
     names = []
     for p in outputs:
         try:
-            names.append(str(Path(p).relative_to(args.out)))
+            names.append(str(Path(p).relative_to(tmp)))
         except ValueError:
             names.append(str(p))
     print(f"wrote {len(names)} files in {args.out}: {', '.join(names)}")
@@ -233,9 +241,5 @@ def _run_calibrate_bag(args) -> int:
         args.bag, args.folder = None, None
         args.images, args.clouds = str(Path(tmp) / "images"), str(Path(tmp) / "clouds")
         args.camera, args.board = Path(camera), Path(tmp) / "board.yaml"
-        if not args.out.exists():
-            args.out.mkdir(parents=True)
-        from lidarcam.io import write_json
-
-        write_json(args.out / "extract_report.json", rep)
+        args.extract_report = rep  # written into the output folder with the results
         return run_calibrate(args)

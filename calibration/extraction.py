@@ -42,6 +42,14 @@ class CaptureOutcome:
     seconds: float = 0.0
 
 
+def unexpected(exc: Exception, where: str) -> str:
+    """The one-line reason of an unexpected exception of one capture (not a LidarcamError:
+    a bug or a reader's miss); its traceback goes to the debug log."""
+    log.debug("%s: unexpected %s", where, type(exc).__name__, exc_info=exc)
+    text = f"{exc}".strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
 def call_detector(fn, *args, **hints):
     """Call a detector with the optional keyword hints it accepts."""
     params = inspect.signature(fn).parameters
@@ -105,6 +113,8 @@ def lidar_side(
         out.reason = f"LiDAR: {exc.reason}"
     except (DataError, ConfigError) as exc:
         out.reason = f"cloud: {exc}"
+    except Exception as exc:  # one capture's failure is its reason, never the run's
+        out.reason = f"LiDAR: {unexpected(exc, str(out.cloud_path or out.id))}"
 
 
 def process_arrays(
@@ -150,6 +160,8 @@ def image_side(image_bgr, camera: CameraModel, board: Board, settings, source: s
         return None, f"image: {exc.reason}"
     except (DataError, ConfigError) as exc:
         return None, f"image: {exc}"
+    except Exception as exc:  # one capture's failure is its reason, never the run's
+        return None, f"image: {unexpected(exc, source)}"
 
 
 def _image_file_side(pair, camera, board, settings):
@@ -224,10 +236,16 @@ def process_capture(
         except DataError as exc:
             out.reason = f"image: {exc}"
             return out
+        except Exception as exc:  # a reader's miss: this capture's reason
+            out.reason = f"image: {pair.image_path}: {unexpected(exc, str(pair.image_path))}"
+            return out
     try:
         cloud = read_cloud(pair.cloud_path, nonfinite="drop")
     except DataError as exc:
         out.reason = f"cloud: {exc}"
+        return out
+    except Exception as exc:  # a reader's miss: this capture's reason
+        out.reason = f"cloud: {pair.cloud_path}: {unexpected(exc, str(pair.cloud_path))}"
         return out
     if image_result is None:
         return process_arrays(

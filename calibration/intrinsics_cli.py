@@ -84,9 +84,12 @@ def run_intrinsics(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from lidarcam.board import Board
+    from lidarcam.outputs import check_out_path, output_folder
 
     from .intrinsics import IntrinsicsSettings, calibrate_intrinsics, write_intrinsics
 
+    if args.out is not None:
+        check_out_path(args.out)  # before any work
     board = Board.from_file(args.board)
     images = resolve_images(args.images)
     settings = IntrinsicsSettings(
@@ -107,10 +110,12 @@ def run_intrinsics(args: argparse.Namespace) -> int:
     )
     if args.out is not None:
         camera_yaml, report_json = args.out / "camera.yaml", args.out / "intrinsics_report.json"
+        with output_folder(args.out) as tmp:  # OUT whole or not at all; old one -> OUT.prev
+            write_intrinsics(result, tmp / camera_yaml.name, tmp / report_json.name)
     else:
         camera_yaml = args.output
         report_json = args.output.with_name(f"{args.output.stem}_report.json")
-    write_intrinsics(result, camera_yaml, report_json)
+        write_intrinsics(result, camera_yaml, report_json)
     cam = result.camera
     print(
         f"{cam.to_dict()['distortion_model']} {cam.width}x{cam.height}: "

@@ -140,6 +140,12 @@ def extract_calibration(
                 raise
             except DataError as exc:
                 problems.append(str(exc))
+            except Exception as exc:  # one message's failure is a problem noted, not fatal
+                log.debug("%s message %d: unexpected", item.topic, item.index, exc_info=exc)
+                first = (str(exc).strip().splitlines() or [""])[0]
+                problems.append(
+                    f"{rec.path}:{item.topic}[{item.index}]: {type(exc).__name__}: {first}"
+                )
         problems += check_monotonic([s for s, _, _ in images], f"{rec.path}:{topics.image}")
         problems += check_monotonic([s for s, _, _ in sweeps], f"{rec.path}:{topics.cloud}")
         report = _select(rec, topics, images, sweeps, still, pairing, problems)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def add_extract(subparsers) -> None:
-    from lidarcam.datasets.recordings.cli import add_recording_options
+    from lidarcam.datasets.recordings.cli import add_ego_motion_options, add_recording_options
 
     p = subparsers.add_parser(
         "extract",
@@ -29,6 +29,7 @@ def add_extract(subparsers) -> None:
     p.add_argument("--mode", choices=("calibration", "frames"), required=True)
     p.add_argument("--board", type=Path, help="board.yaml (calibration mode)")
     p.add_argument("--no-deskew", action="store_true", help="frames: write the sweeps as they are")
+    add_ego_motion_options(p)
     p.add_argument(
         "--max-corner-motion-px", type=float, default=1.0, help="calibration: still threshold"
     )
@@ -42,14 +43,17 @@ def add_extract(subparsers) -> None:
 def run_extract(args) -> int:
     from lidarcam.datasets.recordings.cli import recording_settings
     from lidarcam.errors import ConfigError
+    from lidarcam.outputs import check_out_path, output_folder
 
+    check_out_path(args.out)  # before any work
     topics, pairing = recording_settings(args)
     if args.mode == "frames":
         from lidarcam.datasets.recordings import extract_frames
-        from lidarcam.datasets.recordings.frame_deskew import OdometryDeskew
+        from lidarcam.datasets.recordings.cli import deskew_hook, print_deskew_notes
 
-        hook = None if args.no_deskew else OdometryDeskew()
-        rep = extract_frames(args.recording, topics, args.out, pairing, hook, progress=True)
+        hook = deskew_hook(args, args.recording)
+        with output_folder(args.out) as tmp:  # OUT whole or not at all; old one -> OUT.prev
+            rep = extract_frames(args.recording, topics, tmp, pairing, hook, progress=True)
         written = sum(f["written"] for f in rep["frames"])
         s = rep["pairing"]
         med = s["residual_median_s"]
@@ -58,8 +62,7 @@ def run_extract(args) -> int:
             f"{s['tolerance_s'] * 1e3:.1f} ms; median residual "
             f"{'n/a' if med is None else f'{med * 1e3:+.1f} ms'})"
         )
-        for note in (hook.notes if hook else [])[:5]:
-            print(f"  note: {note}")
+        print_deskew_notes(rep)
     else:
         if args.board is None:
             raise ConfigError("extract --mode calibration needs --board board.yaml")
@@ -70,9 +73,10 @@ def run_extract(args) -> int:
         still = StillSettings(
             max_corner_motion_px=args.max_corner_motion_px, min_still_s=args.min_still_s
         )
-        rep = extract_calibration(
-            args.recording, topics, args.out, args.board, still, pairing, progress=True
-        )
+        with output_folder(args.out) as tmp:  # OUT whole or not at all; old one -> OUT.prev
+            rep = extract_calibration(
+                args.recording, topics, tmp, args.board, still, pairing, progress=True
+            )
         t0 = min([c["start_s"] for c in rep["captures"]] + [s["start_s"] for s in rep["skipped"]])
         print(
             f"{len(rep['captures'])} still periods -> captures ({rep['images']} images, "

@@ -59,10 +59,14 @@ def add_detect(subparsers) -> None:
 def run_detect(args) -> int:
     from lidarcam.detectors.files import detect_files
     from lidarcam.io import write_json
+    from lidarcam.outputs import check_out_path, output_folder
 
+    check_out_path(args.out)  # before any work
     detector = detector_from_args(args)
-    report = detect_files(detector, args.images, args.out if args.draw else None)
-    path = write_json(args.out / "detections.json", report)
+    with output_folder(args.out) as tmp:  # OUT whole or not at all; the old one -> OUT.prev
+        report = detect_files(detector, args.images, tmp if args.draw else None)
+        write_json(tmp / "detections.json", report)
+    path = args.out / "detections.json"
     n = sum(len(e["detections"]) for e in report["images"])
     log.info("%d detections in %d images -> %s", n, len(report["images"]), path)
     if report["failed"]:

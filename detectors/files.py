@@ -58,6 +58,11 @@ def detect_files(
         except LidarcamError as exc:
             log.warning("%s: skipped (%s)", path, exc)
             entry["error"] = str(exc)
+        except Exception as exc:  # one image's failure is its entry's error, never the run's
+            log.debug("%s: unexpected %s", path, type(exc).__name__, exc_info=exc)
+            first = (str(exc).strip().splitlines() or [""])[0]
+            entry["error"] = f"{path}: {type(exc).__name__}: {first}".rstrip(": ")
+            log.warning("%s: skipped (%s)", path, entry["error"])
         entries.append(entry)
     failed = sum(e["error"] is not None for e in entries)
     return {"detector": detector.describe(), "images": entries, "failed": failed}

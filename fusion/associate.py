@@ -29,7 +29,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from lidarcam.camera import CameraModel
-from lidarcam.errors import ConfigError
+from lidarcam.errors import ConfigError, DataError
 from lidarcam.fusion.border import beyond_border_points, border_sides, extend_past_border
 from lidarcam.fusion.clusters import range_adaptive_clusters
 from lidarcam.fusion.ground import fit_ground_plane, ground_mask
@@ -39,6 +39,7 @@ from lidarcam.fusion.settings import FusionSettings
 from lidarcam.fusion.shape import ground_basis, object_box
 from lidarcam.fusion.uncertainty import ObjectDiagnostics, object_sigmas, sigma_reasons
 from lidarcam.geometry import as_points, check_transform, transform_points
+from lidarcam.limits import limits
 from lidarcam.projection import Projection, project_valid
 
 
@@ -171,6 +172,12 @@ def fuse_boxes(
         else check_transform(T_ref_lidar, "T_ref_lidar", tol=1e-4)
     )
     parsed = [_box_tuple(b) for b in boxes]
+    max_boxes = limits().max_boxes
+    if len(parsed) > max_boxes:
+        raise DataError(
+            f"{len(parsed)} boxes in one frame, more than the limit max_boxes={max_boxes} "
+            "(raise it with LIDARCAM_LIMITS=max_boxes=N or lidarcam.limits.set_limits)"
+        )
     # A bad box is reported as such (its own reason) and takes part in nothing.
     bad = [_box_problem(b, camera) for b, _, _ in parsed]
     box_given = [b for b, _, _ in parsed]
@@ -253,6 +260,12 @@ def fuse_boxes(
     nearest_order = np.argsort([_median_depth(P, s.index) for s in selections], kind="stable")
     rank = np.empty(len(parsed), dtype=np.int64)
     rank[nearest_order] = np.arange(len(parsed))
+    box_array = np.array([b for b, _, _ in parsed], dtype=np.float64).reshape(-1, 4)
+    # The points of the boxes that share another box's cluster (their selection has a note).
+    shared_points = np.zeros(P.shape[0], dtype=bool)
+    for s in selections:
+        if s.note:
+            shared_points[s.index] = True
     past = None  # the non-ground points past the image border: (P, uv, cloud index), on demand
     for k, ((box, label, score), selection) in enumerate(zip(parsed, selections, strict=True)):
         sel = selection.index
@@ -307,14 +320,14 @@ def fuse_boxes(
             diag = replace(
                 _diagnostics(box, selection, distance, uv, r_box, camera),
                 range_spread_m=spread,
-                shared=bool(not selection.note and _shared_with(k, selections)),
+                shared=bool(not selection.note and shared_points[sel].any()),
             )
             sigma_d, sigma_c, terms = object_sigmas(diag, prior)
         else:
             reasons.append("no LiDAR points on the object")
         if 0 < n < settings.min_points:
             reasons.append(f"only {n} points")
-        overlap = _overlap_by_nearer(k, parsed, rank)
+        overlap = _overlap_by_nearer(k, box_array, rank)
         if overlap > settings.max_overlap:
             reasons.append(f"{overlap:.0%} of the box covered by nearer objects")
         if n and selection.depth_weight < 0.05:
@@ -349,16 +362,6 @@ def _past_border(pts, T_cam_lidar, T_ref_lidar, camera, plane, settings, rows):
     lidar = pts[index]
     off = ~ground_mask(lidar, plane, settings.ground.clearance_m)
     return transform_points(T_ref_lidar, lidar[off]), uv[off], index[off]
-
-
-def _shared_with(k: int, selections) -> bool:
-    """True when box k's points were also given to another box that shares them (two objects
-    side by side whose points formed one cluster): the nearest surface may be the other's."""
-    sel = selections[k].index
-    return any(
-        j != k and s.note and np.intersect1d(sel, s.index).size > 0
-        for j, s in enumerate(selections)
-    )
 
 
 _OFF_IMAGE = (-10.0, -10.0, -9.0, -9.0)  # stands in for a bad box: no point can fall in it
@@ -425,12 +428,21 @@ def _median_depth(P: np.ndarray, sel: np.ndarray) -> float:
 _GRID16 = np.linspace(0.0, 1.0, 16)
 
 
-def _overlap_by_nearer(k: int, parsed, rank: np.ndarray) -> float:
-    """Share of box k's area covered by the union of boxes settled as nearer (16x16 raster)."""
-    nearer = np.array([parsed[j][0] for j in range(len(parsed)) if rank[j] < rank[k]])
+def _overlap_by_nearer(k: int, boxes: np.ndarray, rank: np.ndarray) -> float:
+    """Share of box k's area covered by the union of boxes settled as nearer (16x16 raster).
+
+    ``boxes`` (B, 4) are every box's (x1, y1, x2, y2); only the nearer boxes that touch box k
+    can cover a raster point, so only those are rasterised (linear in B per box)."""
+    x1, y1, x2, y2 = boxes[k]
+    nearer = boxes[
+        (rank < rank[k])
+        & (boxes[:, 0] <= x2)
+        & (boxes[:, 2] >= x1)
+        & (boxes[:, 1] <= y2)
+        & (boxes[:, 3] >= y1)
+    ]
     if nearer.size == 0:
         return 0.0
-    x1, y1, x2, y2 = parsed[k][0]
     gx = x1 + (x2 - x1) * _GRID16
     gy = y1 + (y2 - y1) * _GRID16
     in_x = (gx[None, :] >= nearer[:, :1]) & (gx[None, :] <= nearer[:, 2:3])  # (B, 16)

@@ -165,6 +165,9 @@ def add_fuse(subparsers) -> None:
 
 
 def run_fuse(args) -> int:
+    from lidarcam.outputs import check_out_path, output_folder
+
+    check_out_path(args.out)  # before any work
     settings = fusion_settings_from_args(args)
     detector = detector_spec_from_args(args)
     if args.kitti is not None:
@@ -172,36 +175,46 @@ def run_fuse(args) -> int:
     run = {"fusion": settings, "boxes": "labels" if detector is None else "detector"}
     if detector is not None:
         run["detector"] = detector.describe()
-    write_json(args.out / "settings.json", run)  # what it takes to repeat the run
+    # settings.json: what it takes to repeat the run; written with the results, after the
+    # inputs were read, into the run's own folder (lidarcam.outputs)
     if args.kitti is not None:
         boxes = detector if detector is not None else (args.boxes or "labels")
-        return _fuse_kitti(args, frames, boxes, settings)
+        with output_folder(args.out) as tmp:
+            code = _fuse_kitti(args, frames, boxes, settings, tmp)
+            write_json(tmp / "settings.json", run)
+        return code
     if detector is None and args.boxes is None:
         raise ConfigError("fuse --image needs --model or --boxes FILE")
     if getattr(args, "bag", None) is not None:
-        return _fuse_bag(args, detector, settings)
+        with output_folder(args.out) as tmp:
+            code = _fuse_bag(args, detector, settings, tmp)
+            write_json(tmp / "settings.json", run)
+        return code
     check_plate_args(args)
-    result_json, png_path, json_path = fuse_files(
-        args.image,
-        args.cloud,
-        args.camera,
-        args.extrinsics,
-        boxes=detector if detector is not None else args.boxes,
-        settings=settings,
-        out_dir=args.out,
-    )
+    with output_folder(args.out) as tmp:
+        result_json, png_path, json_path = fuse_files(
+            args.image,
+            args.cloud,
+            args.camera,
+            args.extrinsics,
+            boxes=detector if detector is not None else args.boxes,
+            settings=settings,
+            out_dir=tmp,
+        )
+        write_json(tmp / "settings.json", run)
     _print_objects(result_json["frame"], result_json["objects"])
-    print(f"wrote {json_path} and {png_path}")
+    print(f"wrote {args.out / Path(json_path).name} and {args.out / Path(png_path).name}")
     return 0
 
 
-def _fuse_bag(args, detector, settings) -> int:
-    """``fuse --bag``: extract the frames (``extract --mode frames``), fuse each one."""
+def _fuse_bag(args, detector, settings, tmp: Path) -> int:
+    """``fuse --bag``: extract the frames (``extract --mode frames``) into ``tmp/frames``,
+    fuse each one into ``tmp`` (the run's folder, renamed to ``args.out`` at the end)."""
     from lidarcam.datasets.recordings.cli import extract_bag_frames
 
     if args.extrinsics is None:
         raise ConfigError("fuse --bag needs --extrinsics")
-    frames_dir = args.out / "frames"
+    frames_dir = tmp / "frames"
     rep = extract_bag_frames(args, frames_dir)
     camera = args.camera or frames_dir / "camera.yaml"
     if not Path(camera).is_file():
@@ -218,39 +231,52 @@ def _fuse_bag(args, detector, settings) -> int:
             args.extrinsics,
             boxes=detector if detector is not None else args.boxes,
             settings=settings,
-            out_dir=args.out,
+            out_dir=tmp,
         )
         _print_objects(result_json["frame"], result_json["objects"])
         done += 1
+    if not done:
+        from lidarcam.errors import DataError
+
+        raise DataError(f"{args.bag}: no frame could be fused ({len(rep['frames'])} paired)")
     print(f"fused {done} of {len(rep['frames'])} frames; wrote {args.out}")
-    return 0 if done else 2
+    return 0
 
 
-def _fuse_kitti(args, frames: list[str], boxes, settings) -> int:
-    """Fuse the frames, print each, list the failed ones; exit status 0 / 1 / 2 (all / some /
-    none fused)."""
+def _fuse_kitti(args, frames: list[str], boxes, settings, tmp: Path) -> int:
+    """Fuse the frames into ``tmp`` (the run's folder, renamed to ``args.out`` at the end),
+    print each, list the failed ones; exit status 0 / 1 (all / some fused); none fused
+    raises DataError (``args.out`` is then left as it was)."""
+    from lidarcam.errors import DataError
+
     results = fuse_kitti_frames(
-        args.kitti, frames, boxes, settings, args.out, args.jobs, progress=len(frames) > 1
+        args.kitti, frames, boxes, settings, tmp, args.jobs, progress=len(frames) > 1
     )
     for r in results:
         if r.ok:
             _print_objects(r.item, r.value["report"]["objects"])
-            print(f"wrote {r.value['json']} and {r.value['png']}")
+            print(
+                f"wrote {args.out / Path(r.value['json']).name} and "
+                f"{args.out / Path(r.value['png']).name}"
+            )
     failed = [r for r in results if not r.ok]
     listing = {
         "frames": [r.item for r in results if r.ok],
         "bad_frames": [{"frame": r.item, "reason": r.error} for r in failed],
     }
-    path = write_json(args.out / "frames.json", listing)
+    write_json(tmp / "frames.json", listing)
+    path = args.out / "frames.json"
     if failed:
         for r in failed:
             print(f"lidarcam fuse: frame {r.item} failed: {r.error}", file=sys.stderr)
+        if len(failed) == len(results):
+            raise DataError(f"none of the {len(results)} frames fused (listed in frames.json)")
         print(
             f"{len(results) - len(failed)} of {len(results)} frames fused; failed: "
             + ", ".join(r.item for r in failed)
             + f" (listed in {path})"
         )
-        return 2 if len(failed) == len(results) else 1
+        return 1
     if len(results) > 1:
         print(f"{len(results)} frames fused (listed in {path})")
     return 0
@@ -271,9 +297,13 @@ def add_project(subparsers) -> None:
         help="draw a LiDAR sweep on its image, coloured by depth (check an extrinsic)",
         description="Project every LiDAR point into the image and draw it coloured by depth. "
         "KITTI mode: --kitti DIR --frames ID [ID ...] or --all. Any plate: --image, --cloud, "
-        "--camera, --extrinsics.",
+        "--camera, --extrinsics. A recording: --bag with --image-topic, --cloud-topic, "
+        "--extrinsics (and --camera-info-topic or --camera).",
     )
     add_frame_source(p)
+    from lidarcam.datasets.recordings.cli import add_bag_option
+
+    add_bag_option(p, "its synchronised, de-skewed frames (`extract --mode frames`) are drawn")
     p.add_argument(
         "--max-depth",
         type=float,
@@ -285,6 +315,11 @@ def add_project(subparsers) -> None:
 
 
 def run_project(args) -> int:
+    from lidarcam.outputs import check_out_path, output_folder
+
+    check_out_path(args.out)  # before any work
+    if getattr(args, "bag", None) is not None and args.kitti is None:
+        return _project_bag(args)
     jobs = []
     if args.kitti is not None:
         ds = KittiObject(args.kitti)
@@ -298,9 +333,47 @@ def run_project(args) -> int:
             args.image, args.cloud, args.camera, args.extrinsics
         )
         jobs.append((args.image.stem, image, cloud.xyz, T_cam_lidar, camera))
-    for frame, image, points, T_cam_lidar, camera in jobs:
-        proj = project_points(points, T_cam_lidar, camera)
-        out = draw_points(image, proj.uv, proj.depth, radius=2, max_depth_m=args.max_depth)
-        path = write_image(args.out / f"{frame}_points.png", out)
-        print(f"{frame}: {len(proj)} of {len(points)} points in the image -> {path}")
+    with output_folder(args.out) as tmp:  # OUT whole or not at all; the old one -> OUT.prev
+        for frame, image, points, T_cam_lidar, camera in jobs:
+            proj = project_points(points, T_cam_lidar, camera)
+            out = draw_points(image, proj.uv, proj.depth, radius=2, max_depth_m=args.max_depth)
+            path = write_image(tmp / f"{frame}_points.png", out)
+            print(
+                f"{frame}: {len(proj)} of {len(points)} points in the image -> "
+                f"{args.out / path.name}"
+            )
     return 0
+
+
+def _project_bag(args) -> int:
+    """``project --bag``: extract the frames (``extract --mode frames``, de-skewed), draw
+    each; OUT/frames/ holds the extracted frames."""
+    from lidarcam.datasets.recordings.cli import extract_bag_frames
+    from lidarcam.outputs import output_folder
+
+    if args.extrinsics is None:
+        raise ConfigError("project --bag needs --extrinsics")
+    done = 0
+    with output_folder(args.out) as tmp:  # OUT whole or not at all; the old one -> OUT.prev
+        rep = extract_bag_frames(args, tmp / "frames")
+        camera = args.camera or tmp / "frames" / "camera.yaml"
+        if not Path(camera).is_file():
+            raise ConfigError("project --bag: give --camera-info-topic or --camera")
+        for f in rep["frames"]:
+            if not f["written"]:
+                print(f"  {f['frame']}: not written: {f.get('reason', 'incomplete')}")
+                continue
+            image, cloud, cam, T_cam_lidar = load_plate_frame(
+                tmp / "frames" / f["image"], tmp / "frames" / f["cloud"], camera, args.extrinsics
+            )
+            proj = project_points(cloud.xyz, T_cam_lidar, cam)
+            out = draw_points(image, proj.uv, proj.depth, radius=2, max_depth_m=args.max_depth)
+            path = write_image(tmp / f"{f['frame']}_points.png", out)
+            state = "de-skewed" if f.get("deskewed") else "raw"
+            print(
+                f"{f['frame']}: {len(proj)} of {len(cloud)} {state} points in the image -> "
+                f"{args.out / path.name}"
+            )
+            done += 1
+    print(f"drew {done} of {len(rep['frames'])} frames; wrote {args.out}")
+    return 0 if done else 2

@@ -10,6 +10,7 @@ best-explained first, and the points a box takes are no longer available to the 
 
 from __future__ import annotations
 
+import heapq
 from typing import NamedTuple
 
 import numpy as np
@@ -100,19 +101,39 @@ def assign_clusters(
         for fr, (b, lab, _) in zip(frusta, parsed, strict=True)
     ]
     result: list = [empty] * len(parsed)
-    open_boxes = set(range(len(parsed)))
-    while open_boxes:
-        k = max(open_boxes, key=lambda j: proposals[j][2])
+    # The best open proposal from a heap (highest score, then lowest box number); an entry
+    # is stale once its box's proposal changed. Only boxes whose frustum's pixel extent
+    # touches the settled box's can lose points to it, so only those are checked.
+    is_open = np.ones(len(parsed), dtype=bool)
+    version = [0] * len(parsed)
+    heap = [(-p[2], j, 0) for j, p in enumerate(proposals)]
+    heapq.heapify(heap)
+    extent = np.array([_uv_extent(fr) for fr in frusta], dtype=np.float64).reshape(
+        -1, 4
+    )  # u_min, v_min, u_max, v_max (NaN: no frustum)
+    while heap:
+        _, k, ver = heapq.heappop(heap)
+        if not is_open[k] or ver != version[k]:
+            continue
         result[k] = proposals[k]
-        open_boxes.discard(k)
+        is_open[k] = False
         taken = proposals[k][0]
         if taken.size == 0:
             continue
         owned[taken] = True
-        for j in open_boxes:
-            fr = frusta[j]
-            if fr is not None and owned[proposals[j][0]].any():
+        near = np.flatnonzero(
+            is_open
+            & (extent[:, 0] <= extent[k, 2])
+            & (extent[:, 2] >= extent[k, 0])
+            & (extent[:, 1] <= extent[k, 3])
+            & (extent[:, 3] >= extent[k, 1])
+        )
+        for j in near:
+            if owned[proposals[j][0]].any():
+                fr = frusta[j]
                 proposals[j] = choose_cluster(fr, parsed[j][0], parsed[j][1], fy, settings, owned)
+                version[j] += 1
+                heapq.heappush(heap, (-proposals[j][2], int(j), version[j]))
     # Two objects side by side at the same depth (people walking together) can hold one
     # cluster that the first box took whole: a box left with a depth its size rules out may
     # share the points of the overlapping box, flagged.
@@ -127,6 +148,14 @@ def assign_clusters(
         if strict_shared > 1.3 * strict_now and strict_shared >= 0.5:
             result[k] = shared._replace(note="shares points with an overlapping box")
     return result
+
+
+def _uv_extent(frustum: Frustum | None) -> tuple[float, float, float, float]:
+    """(u_min, v_min, u_max, v_max) pixels of a frustum's points; NaN when there is none."""
+    if frustum is None:
+        return (np.nan,) * 4
+    uv = frustum[5]
+    return (*uv.min(axis=0), *uv.max(axis=0))
 
 
 def strict_depth_weight(selection: Selection, settings: FusionSettings) -> float:

@@ -63,6 +63,7 @@ from lidarcam.io import (
     write_yaml,
 )
 from lidarcam.limits import Limits, set_limits
+from lidarcam.outputs import check_out_path, output_folder
 from lidarcam.projection import (
     Projection,
     camera_from_projection_matrix,
@@ -71,6 +72,8 @@ from lidarcam.projection import (
 )
 
 __all__ = [
+    "check_out_path",
+    "output_folder",
     "Limits",
     "set_limits",
     "ItemResult",

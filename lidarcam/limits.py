@@ -39,6 +39,7 @@ class Limits:
         max_header_bytes: header of a binary file (PCD, PLY, .npy) read before its data.
         max_ring: largest ring (laser) index a cloud or a correction table may name.
         max_ring_correction_m: largest |per-ring range correction| accepted (metres).
+        max_boxes: 2-D boxes fused in one frame (label lines, detections).
     """
 
     max_file_bytes: int = 4 * 1024**3
@@ -54,6 +55,7 @@ class Limits:
     max_header_bytes: int = 1024**2
     max_ring: int = 1_023
     max_ring_correction_m: float = 1.0
+    max_boxes: int = 10_000
 
     def __post_init__(self):
         for f in dataclasses.fields(self):

@@ -25,6 +25,16 @@ from lidarcam.lazy import lazy_exports
 
 # public name -> the module (of this package) that defines it
 _WHERE = {
+    "ego_motion_deskew": "ego_motion",
+    "TrajectoryDeskew": "ego_motion",
+    "ImuDeskew": "ego_motion",
+    "read_odometry": "ego_motion",
+    "read_gyro": "ego_motion",
+    "read_static_transforms": "ego_motion",
+    "integrate_gyro": "ego_motion",
+    "write_odometry": "ego_motion",
+    "ODOMETRY_TYPES": "ego_motion",
+    "IMU_TYPES": "ego_motion",
     "ConstantVelocity": "motion",
     "PoseTrajectory": "motion",
     "relative_motion": "motion",

@@ -102,6 +102,48 @@ def add_bag_option(p: argparse.ArgumentParser, what: str) -> None:
         "--cloud-topic",
     )
     add_recording_options(p, required=False)
+    add_ego_motion_options(p)
+
+
+def add_ego_motion_options(p: argparse.ArgumentParser) -> None:
+    """--odom-topic, --imu-topic: where the de-skew of the frames takes the ego motion."""
+    p.add_argument(
+        "--odom-topic",
+        default="",
+        help="nav_msgs/Odometry or geometry_msgs/PoseStamped topic: de-skew with its poses "
+        "(T_body_lidar from /tf_static, else identity)",
+    )
+    p.add_argument(
+        "--imu-topic",
+        default="",
+        help="sensor_msgs/Imu topic: the rotation from its gyro, the velocity from LiDAR "
+        "odometry (without either topic: LiDAR odometry alone)",
+    )
+
+
+def deskew_hook(args, recording: Path):
+    """The de-skew hook of the options (None with --no-deskew)."""
+    if getattr(args, "no_deskew", False):
+        return None
+    from lidarcam.datasets.recordings.ego_motion import ego_motion_deskew
+
+    return ego_motion_deskew(
+        recording,
+        getattr(args, "odom_topic", "") or "",
+        getattr(args, "imu_topic", "") or "",
+        progress=True,
+    )
+
+
+def print_deskew_notes(rep: dict, limit: int = 5) -> None:
+    """The ego motion used and the first de-skew notes of an ``extract_frames`` report."""
+    if rep.get("ego_motion"):
+        print(f"  de-skewed with {rep['ego_motion']}")
+    notes = rep.get("deskew_notes", [])
+    for note in notes[:limit]:
+        print(f"  note: {note}")
+    if len(notes) > limit:
+        print(f"  ... {len(notes) - limit} more notes in frames.json")
 
 
 def extract_bag_frames(args, out: Path, deskew: bool = True) -> dict:
@@ -112,9 +154,7 @@ def extract_bag_frames(args, out: Path, deskew: bool = True) -> dict:
     if not args.image_topic or not args.cloud_topic:
         raise ConfigError("--bag needs --image-topic and --cloud-topic")
     topics, pairing = recording_settings(args)
-    hook = None
-    if deskew:
-        from lidarcam.datasets.recordings.frame_deskew import OdometryDeskew
-
-        hook = OdometryDeskew()
-    return extract_frames(args.bag, topics, out, pairing, hook, progress=True)
+    hook = deskew_hook(args, args.bag) if deskew else None
+    rep = extract_frames(args.bag, topics, out, pairing, hook, progress=True)
+    print_deskew_notes(rep)
+    return rep

@@ -184,6 +184,12 @@ def extract_frames(
             except DataError as exc:
                 frames[k]["reason"] = str(exc)
                 problems.append(str(exc))
+            except Exception as exc:  # one message's failure is its frame's reason, not fatal
+                log.debug("%s: unexpected", name, exc_info=exc)
+                first = (str(exc).strip().splitlines() or [""])[0]
+                why = f"{rec.path}:{item.topic}[{item.index}]: {type(exc).__name__}: {first}"
+                frames[k]["reason"] = why
+                problems.append(why)
         for f in frames:
             f["written"] = "image" in f and "cloud" in f
         if camera is not None:
@@ -204,6 +210,10 @@ def extract_frames(
             "broken": rec.broken.describe(str(rec.path)) if rec.broken else None,
             "recovered_without_index": rec.recovered or None,
             "deskewed": deskew is not None,
+            "ego_motion": (
+                getattr(deskew, "describe", lambda: "LiDAR odometry")() if deskew else None
+            ),
+            "deskew_notes": list(getattr(deskew, "notes", [])),
         }
     write_json(out / "frames.json", report)
     if figures and result.pairs:

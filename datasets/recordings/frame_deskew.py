@@ -33,8 +33,23 @@ class OdometryDeskew:
         self.velocity = None  # the last estimate: the prior of the next step
         self.notes: list[str] = []
 
+    def describe(self) -> str:
+        return "LiDAR odometry (open3d ICP against the previous sweep, constant velocity)"
+
     def __call__(self, sweep, t_ref_ns: int) -> PointCloud:
         from .deskew import deskew_sweep
+
+        times, motion = self.estimate(sweep)
+        if motion is None:
+            return sweep.cloud
+        t_ref = (int(t_ref_ns) - sweep.stamp_ns) * 1e-9
+        xyz = deskew_sweep(sweep.cloud.xyz, times, motion, t_ref)
+        return PointCloud(xyz, sweep.cloud.fields, sweep.cloud.source)
+
+    def estimate(self, sweep):
+        """(per-point times relative to the stamp, the constant velocity against the previous
+        sweep) of a sweep; the velocity is None (and :attr:`notes` says why) when there is
+        no previous sweep near enough or the registration fails; both None without times."""
         from .odometry import register_pair
 
         cloud = sweep.cloud
@@ -43,19 +58,17 @@ class OdometryDeskew:
         prev, self.previous = self.previous, (sweep.stamp_ns, cloud.xyz, times)
         if times is None:
             self.notes.append(f"{cloud.source}: no per-point times: not de-skewed")
-            return cloud
+            return None, None
         if prev is None or not 0 < (sweep.stamp_ns - prev[0]) * 1e-9 <= self.max_gap_s:
             self.velocity = None
             self.notes.append(f"{cloud.source}: no previous sweep within {self.max_gap_s} s")
-            return cloud
+            return times, None
         dt = (sweep.stamp_ns - prev[0]) * 1e-9
         try:
             _reg, motion = register_pair(prev[1], prev[2], cloud.xyz, times, dt, self.velocity)
         except DataError as exc:  # the frame is still written, raw, with the reason
             self.velocity = None
             self.notes.append(f"{cloud.source}: not de-skewed: {exc}")
-            return cloud
+            return times, None
         self.velocity = motion
-        t_ref = (int(t_ref_ns) - sweep.stamp_ns) * 1e-9
-        xyz = deskew_sweep(cloud.xyz, times, motion, t_ref)
-        return PointCloud(xyz, cloud.fields, cloud.source)
+        return times, motion

@@ -130,7 +130,9 @@ def add_simulate(subparsers) -> None:
 def run_moving(args) -> int:
     from lidarcam.datasets.sim.moving import MovingSettings, simulate_moving
     from lidarcam.errors import ConfigError
+    from lidarcam.outputs import check_out_path, output_folder
 
+    check_out_path(args.out)  # before any work
     if (Path(args.out) / "ground_truth.yaml").exists() and not args.overwrite:
         raise ConfigError(
             f"{args.out}: already holds a simulation (pass --overwrite to replace it)"
@@ -146,7 +148,8 @@ def run_moving(args) -> int:
         seed=args.seed,
         render_images=not args.no_images,
     )
-    truth = simulate_moving(settings, args.out, overwrite=args.overwrite)
+    with output_folder(args.out) as tmp:  # --overwrite: the earlier run -> OUT.prev
+        truth = simulate_moving(settings, tmp)
     n_boxes = [len(s["cars_in_image"]) for s in truth["sweeps"]]
     print(
         f"simulate: {len(truth['sweeps'])} sweeps of a plate at {settings.speed_mps:g} m/s, "
@@ -160,7 +163,9 @@ def run_simulate(args) -> int:
     from lidarcam.board import Board
     from lidarcam.datasets.sim.simulator import ACFR_BOARD, holds_simulation, simulate_captures
     from lidarcam.errors import ConfigError
+    from lidarcam.outputs import check_out_path, output_folder
 
+    check_out_path(args.out)  # before any work
     if (
         getattr(args, "speed_mps", None) is not None
         or getattr(args, "yaw_rate_dps", None) is not None
@@ -176,12 +181,13 @@ def run_simulate(args) -> int:
     quiet = logging.getLogger().getEffectiveLevel() > logging.INFO
     if holds_simulation(args.out) and not args.overwrite:
         raise ConfigError(f"{args.out}: already holds captures (pass --overwrite to replace them)")
-    result = simulate_captures(settings, args.out, overwrite=args.overwrite, progress=not quiet)
+    with output_folder(args.out) as tmp:  # --overwrite: the earlier run -> OUT.prev
+        result = simulate_captures(settings, tmp, progress=not quiet)
     rings = [p["n_board_rings"] for p in result.poses]
     points = [p["n_board_points"] for p in result.poses]
     print(
         f"simulate: {len(result.poses)} captures ({settings.lidar}, {camera}, range "
-        f"noise {settings.noise_m:.3f} m) in {result.out_dir} in {result.seconds:.1f} s; board "
+        f"noise {settings.noise_m:.3f} m) in {args.out} in {result.seconds:.1f} s; board "
         f"rings {min(rings)}-{max(rings)}, board points {min(points)}-{max(points)}"
     )
     return 0

@@ -74,3 +74,21 @@ def test_kitti_command_in_worker_processes_equals_one_process(tmp_path):
         tmp_path / "2" / "objects.csv"
     ).read_text()
     assert main([*base, "--jobs", "0", "--out", str(tmp_path / "0")]) == 2
+
+
+def test_cones_failed_run_keeps_the_previous_outputs_whole(cones, tmp_path, rng, capsys):
+    good = tmp_path / "t.csv"
+    good.write_text("\n".join([cones.HEADER, *cones.clean_rows(rng)]) + "\n")
+    bad = tmp_path / "bad.tsv"
+    bad.write_text("Cones\tTrue Distance\tZed Distance\nA\t2\tabc\n")
+    out = tmp_path / "out"
+    assert main(["bench", "cones", str(good), "--out", str(out), "--no-figures"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert main(["bench", "cones", str(bad), "--out", str(out)]) == 2
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.tsv", "out", "t.csv"]
+    assert main(["bench", "cones", str(good), "--out", str(out), "--no-figures"]) == 0
+    assert {p.name: p.read_bytes() for p in (tmp_path / "out.prev").iterdir()} == before
+    capsys.readouterr()
+    assert main(["bench", "cones", str(good), "--out", str(good)]) == 2
+    assert "t.csv: exists and is a file" in capsys.readouterr().err

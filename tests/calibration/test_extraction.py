@@ -124,3 +124,47 @@ def test_board_size_warning_needs_three_boards_beyond_tolerance():
     assert board_size_warning(outs((0.63, 0.87), 5), board, 0.06) is None
     text = board_size_warning(outs((0.70, 0.95), 3), board, 0.06)
     assert "board.yaml says 0.610 x 0.850 m but the LiDAR measures 0.700 x 0.950 m" in text
+
+
+def test_an_unexpected_exception_of_one_capture_is_its_reason(first_capture, monkeypatch):
+    """Any exception of one capture (not only a LidarcamError) is listed as that capture's
+    reason; the others still run."""
+    import lidarcam.calibration.image_board as image_board
+    import lidarcam.calibration.lidar_board as lidar_board
+    import lidarcam.clouds as clouds
+
+    pair, camera, board, _, ok = first_capture
+    settings = CalibrationSettings()
+    real_image, real_lidar = image_board.detect_image_board, lidar_board.detect_lidar_board
+
+    def image_fails(*args, source=None, **kwargs):
+        if source == "bad.png":
+            raise ZeroDivisionError("division by zero")
+        return real_image(*args, **kwargs)
+
+    def lidar_fails(cloud, *args, source=None, **kwargs):
+        if source == "bad.pcd":
+            raise np.linalg.LinAlgError("Singular matrix\nsecond line")
+        return real_lidar(cloud, *args, **kwargs)
+
+    def read_fails(path, **kwargs):
+        raise IndexError("list index out of range")
+
+    monkeypatch.setattr(image_board, "detect_image_board", image_fails)
+    monkeypatch.setattr(lidar_board, "detect_lidar_board", lidar_fails)
+    blank = np.zeros((camera.height, camera.width, 3), np.uint8)
+    found, reason = image_side(blank, camera, board, settings, "bad.png")
+    assert found is None and reason == "image: ZeroDivisionError: division by zero"
+    out = CaptureOutcome("c", None, "bad.pcd", cloud=ok.cloud)
+    out.image_board = ok.image_board
+    lidar_side(out, board, settings)
+    assert out.features is None and out.reason == "LiDAR: LinAlgError: Singular matrix"
+    again = CaptureOutcome("d", None, "good.pcd", cloud=ok.cloud)
+    again.image_board = ok.image_board
+    lidar_side(again, board, settings)  # the next capture is not affected
+    assert again.reason is None and again.features is not None
+    monkeypatch.setattr(clouds, "read_cloud", read_fails)
+    failed = process_capture(pair, camera, board, settings)
+    assert failed.features is None
+    assert failed.reason == f"cloud: {pair.cloud_path}: IndexError: list index out of range"
+    assert "cloud" in failure_summary([failed])

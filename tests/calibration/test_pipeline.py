@@ -263,3 +263,35 @@ def test_calibrate_real_vlp16_few_captures(tmp_path):
     )
     dt, dr = transform_difference(res.T_cam_lidar, T_ref)
     assert dt < 0.06 and dr < 1.5
+
+
+# --------------------------------------------------------------------------- output folder
+def test_calibrate_out_that_is_a_file_is_refused_before_any_work(sim_folder, tmp_path, capsys):
+    (tmp_path / "out").write_text("not a folder")
+    assert main(["calibrate", "--folder", str(sim_folder), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("out: exists and is a file, expected an output folder")
+    assert err.count("\n") == 0 and (tmp_path / "out").read_text() == "not a folder"
+
+
+def test_failed_calibrate_leaves_the_previous_results_and_writes_its_report_aside(
+    sim_folder, tmp_path, capsys
+):
+    """A failed run does not touch OUT (no new report.json beside an old extrinsics.yaml):
+    its report goes to OUT.failed; the previous results stay whole in OUT."""
+    out = tmp_path / "out"
+    (out / "overlays").mkdir(parents=True)
+    previous = {"extrinsics.yaml": "old: 1\n", "report.json": "{}\n", "overlays/pose1.png": "x"}
+    for name, text in previous.items():
+        (out / name).write_text(text)
+    argv = ["calibrate", "--folder", str(sim_folder), "--out", str(out), "--no-loo"]
+    assert main([*argv, "--min-captures", "99", "--no-figures", "--no-overlays"]) == 2
+    captured = capsys.readouterr()
+    assert "usable captures" in captured.err and "out.failed" in captured.err
+    assert {str(p.relative_to(out)): p.read_text() for p in out.rglob("*") if p.is_file()} == (
+        previous
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "out.failed"]
+    failed = json.loads((tmp_path / "out.failed" / "report.json").read_text())
+    assert any("calibration failed" in w for w in failed["warnings"])
+    assert [p.name for p in (tmp_path / "out.failed").iterdir()] == ["report.json"]

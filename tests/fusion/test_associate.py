@@ -239,3 +239,36 @@ def test_fuse_and_bench_with_the_bundled_detector(tmp_path):
     det = bench["summary"]["detection"]
     assert det["tp"] > 0 and 0 < det["recall"] <= 1 and 0 < det["precision"] <= 1
     assert bench["summary"]["boxes"] == "detector"
+
+
+def test_more_boxes_than_the_limit_is_one_clear_error(rng, monkeypatch):
+    from lidarcam import limits as lim
+
+    monkeypatch.setattr(lim, "_CURRENT", None)
+    lim.set_limits(max_boxes=5)
+    points, _ = ray_cast([CAR], rng)
+    boxes = [(*box_2d(*CAR), "Car", 0.9)] * 6
+    with pytest.raises(DataError, match=r"6 boxes in one frame, more than the limit max_boxes=5"):
+        fuse_boxes(points, boxes, CAMERA, T_CAM_LIDAR)
+    assert len(fuse_boxes(points, boxes[:5], CAMERA, T_CAM_LIDAR).objects) == 5
+
+
+def test_overlap_by_nearer_only_rasterises_touching_boxes_same_share(rng):
+    """The share covered by nearer boxes is the same as rasterising every nearer box
+    (boxes that do not touch box k, even by an edge, cover none of its raster points)."""
+    from lidarcam.fusion.associate import _GRID16, _overlap_by_nearer
+
+    xy = rng.uniform(0, 300, (400, 2)).round()  # whole pixels: many shared edges
+    wh = rng.uniform(1, 60, (400, 2)).round()
+    boxes = np.hstack([xy, xy + wh])
+    boxes[1] = [boxes[0, 2], boxes[0, 3], boxes[0, 2] + 5, boxes[0, 3] + 5]  # corner-touching
+    rank = rng.permutation(len(boxes))
+    for k in range(len(boxes)):
+        nearer = boxes[rank < rank[k]]
+        x1, y1, x2, y2 = boxes[k]
+        gx, gy = x1 + (x2 - x1) * _GRID16, y1 + (y2 - y1) * _GRID16
+        in_x = (gx[None, :] >= nearer[:, :1]) & (gx[None, :] <= nearer[:, 2:3])
+        in_y = (gy[None, :] >= nearer[:, 1:2]) & (gy[None, :] <= nearer[:, 3:4])
+        covered = (in_y[:, :, None] & in_x[:, None, :]).any(axis=0)
+        brute = float(covered.mean()) if len(nearer) else 0.0
+        assert _overlap_by_nearer(k, boxes, rank) == brute

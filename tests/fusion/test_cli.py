@@ -253,3 +253,75 @@ def test_fuse_a_plate_frame_from_a_csv_box_file(tmp_path):
     assert main(args) == 0
     (obj,) = json.loads((tmp_path / "out" / "000134.json").read_text())["objects"]
     assert (obj["label"], obj["score"]) == ("car", 0.7) and abs(obj["distance_m"] - 11.07) < 0.4
+
+
+def test_project_bag_draws_the_deskewed_frames(tmp_path, capsys):
+    """A moving-plate recording with an odometry topic: project --bag draws each frame's
+    de-skewed sweep; the points in the image are those of the true-motion de-skew."""
+    import numpy as np
+
+    from lidarcam import project_points
+    from lidarcam.datasets.recordings import RecordingWriter
+    from lidarcam.datasets.recordings.deskew import deskew_sweep
+    from lidarcam.datasets.recordings.ego_motion import write_odometry
+    from lidarcam.datasets.sim.moving import MovingSettings, simulate_moving_scene
+    from lidarcam.io import read_json, write_yaml
+
+    scene = simulate_moving_scene(
+        MovingSettings(n_sweeps=2, seed=3, render_images=False, n_cars=2, camera_phase=0.3)
+    )
+    motion, t0 = scene.settings.motion, 1_700_000_000_000_000_000
+    bag = tmp_path / "moving_mcap"
+    with RecordingWriter(bag, "mcap") as w:
+        for t in np.arange(-0.05, scene.sweeps[-1].stamp_end_s + 0.05, 0.01):
+            write_odometry(w, "/odom", t0 + round(t * 1e9), motion(t)[0], child_frame_id="lidar")
+        for sw in scene.sweeps:
+            stamp = t0 + round(sw.camera_time_s * 1e9)
+            w.camera_info("/cam/info", stamp, scene.camera)
+            blank = np.zeros((scene.camera.height, scene.camera.width, 3), np.uint8)
+            w.image("/cam/image", stamp, blank)
+            w.cloud("/lidar", t0 + round(sw.stamp_start_s * 1e9), sw.cloud, frame_id="lidar")
+    write_yaml(tmp_path / "ext.yaml", {"T_cam_lidar": scene.T_cam_lidar.tolist()})
+    args = ["project", "--bag", str(bag), "--image-topic", "/cam/image", "--cloud-topic"]
+    args += ["/lidar", "--camera-info-topic", "/cam/info", "--odom-topic", "/odom"]
+    code = main(args + ["--extrinsics", str(tmp_path / "ext.yaml"), "--out", str(tmp_path / "p")])
+    out = capsys.readouterr().out
+    assert code == 0 and "drew 2 of 2 frames" in out and "de-skewed with poses of" in out
+    assert sorted(p.name for p in (tmp_path / "p").glob("*.png")) == [
+        "frame_000000_points.png",
+        "frame_000001_points.png",
+    ]
+    frames = read_json(tmp_path / "p" / "frames" / "frames.json")["frames"]
+    assert all(f["deskewed"] for f in frames)
+    for k, sw in enumerate(scene.sweeps):
+        true = deskew_sweep(sw.cloud.xyz, sw.times_s, motion, sw.camera_time_s)
+        n_true = len(project_points(true, scene.T_cam_lidar, scene.camera))
+        line = next(s for s in out.splitlines() if s.startswith(f"frame_{k:06d}:"))
+        assert abs(int(line.split()[1]) - n_true) <= 2, line
+
+
+def test_failed_fuse_leaves_the_previous_outputs_and_no_settings_behind(tmp_path, capsys):
+    """Nothing is written before the inputs are read; a failed run leaves OUT as it was; a
+    new run moves the previous outputs to OUT.prev; the reports never name the temporary
+    folder."""
+    out = tmp_path / "out"
+    argv = ["fuse", "--kitti", str(SAMPLES / "kitti"), "--boxes", "labels", "--out", str(out)]
+    assert main([*argv, "--frame", "000134"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert set(before) == {"000134.json", "000134_fusion.png", "frames.json", "settings.json"}
+    assert all(b"tmp-" not in before[n] for n in ("000134.json", "settings.json"))
+    capsys.readouterr()
+    assert main([*argv, "--kitti", str(tmp_path / "none"), "--frame", "000134"]) == 2
+    assert main(["fuse", "--image", "x.png", "--out", str(tmp_path / "o2")]) == 2
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no settings.json, no tmp
+    assert main([*argv, "--frame", "999999"]) == 2  # the batch ran: its listing kept aside
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    failed = json.loads((tmp_path / "out.failed" / "frames.json").read_text())
+    assert failed["bad_frames"][0]["frame"] == "999999"
+    assert main([*argv, "--frame", "000134"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "out.prev"]
+    assert (tmp_path / "out.prev" / "000134.json").read_bytes() == before["000134.json"]
+    (tmp_path / "file").write_text("x")
+    assert main(["project", "--image", "x.png", "--out", str(tmp_path / "file")]) == 2
+    assert "file: exists and is a file" in capsys.readouterr().err

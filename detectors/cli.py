@@ -66,6 +66,11 @@ def run_detect(args) -> int:
     with output_folder(args.out) as tmp:  # OUT whole or not at all; the old one -> OUT.prev
         report = detect_files(detector, args.images, tmp if args.draw else None)
         write_json(tmp / "detections.json", report)
+        if report["images"] and report["failed"] == len(report["images"]):
+            from lidarcam.errors import DataError
+
+            first = next(e["error"] for e in report["images"] if e.get("error"))
+            raise DataError(f"no image could be read ({report['failed']}): first: {first}")
     path = args.out / "detections.json"
     n = sum(len(e["detections"]) for e in report["images"])
     log.info("%d detections in %d images -> %s", n, len(report["images"]), path)
@@ -76,4 +81,5 @@ def run_detect(args) -> int:
             len(report["images"]),
             path,
         )
-    return 0
+    # as fuse over frames: 0 every image done, 1 some skipped (listed); none read: error, 2
+    return 1 if report["failed"] else 0

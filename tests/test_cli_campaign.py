@@ -186,10 +186,11 @@ def test_detect_campaign(tmp_path, capsys):
     rng = np.random.default_rng(2)
     cv2.imwrite(str(image), rng.integers(0, 255, (64, 96, 3), dtype=np.uint8))
     codes = _campaign([image], lambda out: ["detect", str(image), "--out", str(out)], capsys)
-    # one bad image is an entry's error in detections.json, not a failed run
-    assert set(codes.values()) <= {0, 1}, codes
+    # the only image is bad: a failed run (exit 2, one line naming the file), its listing
+    # kept in OUT.failed/detections.json (with more images, exit 1 and the entry's error)
+    assert set(codes.values()) <= {2}, codes
     for what in ("truncated", "empty"):
-        report = tmp_path / "campaign_out" / f"images_small_{what}" / "detections.json"
+        report = tmp_path / "campaign_out" / f"images_small_{what}.failed" / "detections.json"
         entry = json.loads(report.read_text())["images"][0]
         assert entry["error"] and "small.png" in entry["error"], (what, entry)
 

@@ -23,7 +23,7 @@ def test_detect_writes_json_and_drawings_and_skips_bad_files(tmp_path, sample_ki
     bad = tmp_path / "broken.png"
     bad.write_bytes(b"not a png")
     args = _parse(["detect", str(image), str(bad), "--out", str(tmp_path / "out"), "--draw"])
-    assert args.func(args) == 0
+    assert args.func(args) == 1  # some images skipped
     report = json.loads((tmp_path / "out" / "detections.json").read_text())
     assert report["detector"]["layout"] == "yolox" and report["failed"] == 1
     good, broken = report["images"]
@@ -73,7 +73,7 @@ def test_detect_an_unexpected_exception_of_one_image_is_its_error(
     monkeypatch.setattr(cli, "detector_from_args", lambda args: Flaky())
     bad, good = (sample_kitti / "image_2" / name for name in ("000134.png", "000114.png"))
     args = _parse(["detect", str(bad), str(good), "--out", str(tmp_path / "out")])
-    assert args.func(args) == 0
+    assert args.func(args) == 1
     report = json.loads((tmp_path / "out" / "detections.json").read_text())
     first, second = report["images"]
     assert report["failed"] == 1

@@ -29,6 +29,7 @@ from pathlib import Path
 
 from lidarcam.datasets.kitti import read_labels
 from lidarcam.errors import DataError
+from lidarcam.text_io import is_float, read_text
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +57,7 @@ def box_file_format(path: str | os.PathLike) -> str:
     suffix = path.suffix.lower()
     if suffix in (".json", ".csv"):
         return suffix[1:]
-    for line in _read_text(path).splitlines():
+    for line in read_text(path, "box file").splitlines():
         line = line.strip()
         if not line or line.startswith("#"):
             continue
@@ -92,15 +93,6 @@ def read_box_file(path: str | os.PathLike, image: str | os.PathLike | None = Non
     ]
 
 
-def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataError(f"{path}: box file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: cannot read the box file ({exc})") from None
-
-
 def _number(text: str, what: str, where: str) -> float:
     try:
         return float(text)
@@ -114,14 +106,14 @@ def _csv_boxes(path: Path) -> list[Box]:
 
     boxes: list[Box] = []
     columns: dict[str, int] | None = None
-    rows = csv.reader(io.StringIO(_read_text(path)))
+    rows = csv.reader(io.StringIO(read_text(path, "box file")))
     for row in rows:
         line_no = rows.line_num
         fields = [f.strip() for f in row]
         if not any(fields) or fields[0].startswith("#"):
             continue
         where = f"{path}:{line_no}"
-        if columns is None and not boxes and not _is_number(fields[0]):
+        if columns is None and not boxes and not is_float(fields[0]):
             columns = _csv_header(fields, where)
             continue
         if columns is None and not 4 <= len(fields) <= 6:
@@ -142,14 +134,6 @@ def _csv_boxes(path: Path) -> list[Box]:
     return boxes
 
 
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
 def _csv_header(fields: list[str], where: str) -> dict[str, int]:
     names = [f.lower() for f in fields]
     index = {name: names.index(name) for name in CSV_COLUMNS if name in names}
@@ -163,7 +147,7 @@ def _csv_header(fields: list[str], where: str) -> dict[str, int]:
 
 def _json_boxes(path: Path, image) -> list[Box]:
     try:
-        data = json.loads(_read_text(path))
+        data = json.loads(read_text(path, "box file"))
     except json.JSONDecodeError as exc:
         raise DataError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg})") from None
     if isinstance(data, list):

@@ -169,3 +169,31 @@ def _pnm(path: Path, data: bytes) -> tuple[int, int]:
                 f"{path}: PNM file cut short ({len(data)} bytes, its header declares {need})"
             )
     return width, height
+
+
+def decode_image_bytes(data: bytes, source: str | Path, flags: int | None = None):
+    """Decode an image file's bytes (PNG, JPEG, ...) to a uint8 array, checked first
+    (:func:`check_image_bytes`: size from the header, data complete).
+
+    Args:
+        data: the encoded file's bytes.
+        source: what to name in errors (a path, or a recording's topic and index).
+        flags: ``cv2.imdecode`` flags (default ``cv2.IMREAD_COLOR``: BGR (H, W, 3)).
+    Raises:
+        DataError: naming ``source``: refused by the checks, undecodable, too many pixels.
+    """
+    import cv2
+    import numpy as np
+
+    check_image_bytes(source, data)
+    try:
+        image = cv2.imdecode(
+            np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR if flags is None else flags
+        )
+    except cv2.error as exc:
+        message = str(exc).strip().splitlines()[-1] if str(exc).strip() else "cv2.error"
+        raise DataError(f"{source}: cannot decode image ({message[:200]})") from None
+    if image is None or image.size == 0:
+        raise DataError(f"{source}: cannot decode image (not an image file, or corrupt)")
+    check_count(source, image.shape[0] * image.shape[1], "decoded image pixels", "max_image_pixels")
+    return image

@@ -133,28 +133,14 @@ def read_image(path: PathLike, flags: int | None = None) -> np.ndarray:
     (``max_file_bytes``, ``max_image_pixels``, checked from the header before decoding), cut
     short (:func:`lidarcam.images.check_image_bytes`) or cannot be decoded.
     """
-    import cv2
-
-    from lidarcam.filecheck import check_count, check_file_size
-    from lidarcam.images import check_image_bytes
+    from lidarcam.filecheck import check_file_size
+    from lidarcam.images import decode_image_bytes
 
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: image file not found")
     check_file_size(path, "image file")
-    data = path.read_bytes()
-    check_image_bytes(path, data)
-    try:
-        image = cv2.imdecode(
-            np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR if flags is None else flags
-        )
-    except cv2.error as exc:
-        message = str(exc).strip().splitlines()[-1] if str(exc).strip() else "cv2.error"
-        raise DataError(f"{path}: cannot decode image ({message[:200]})") from None
-    if image is None or image.size == 0:
-        raise DataError(f"{path}: cannot decode image (not an image file, or corrupt)")
-    check_count(path, image.shape[0] * image.shape[1], "decoded image pixels", "max_image_pixels")
-    return image
+    return decode_image_bytes(path.read_bytes(), path, flags)
 
 
 def write_image(path: PathLike, image: np.ndarray) -> Path:

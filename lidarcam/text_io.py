@@ -106,7 +106,7 @@ def finite_numbers(
     try:
         values = np.array([float(x) for x in fields], dtype=np.float64)
     except ValueError:
-        bad = next(x for x in fields if not _is_float(x))
+        bad = next(x for x in fields if not is_float(x))
         raise DataError(f"{source}: {what}: {bad[:40]!r} is not a number") from None
     if not allow_nonfinite and not np.isfinite(values).all():
         bad = fields[int(np.flatnonzero(~np.isfinite(values))[0])]
@@ -114,7 +114,8 @@ def finite_numbers(
     return values
 
 
-def _is_float(text: str) -> bool:
+def is_float(text: str) -> bool:
+    """Whether ``float(text)`` parses (nan and inf included)."""
     try:
         float(text)
     except ValueError:

@@ -65,10 +65,16 @@ def image_from_compressed(msg, source: str = "CompressedImage") -> np.ndarray:
     """BGR or grey array from a ``sensor_msgs/CompressedImage`` (JPEG, PNG, ...)."""
     import cv2
 
-    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if img is None:
-        raise DataError(f"{source}: compressed image ({msg.format!r}) cannot be decoded")
+    from lidarcam.images import decode_image_bytes
+
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1).tobytes()
+    try:  # the checks of image files too: size from the header, data complete
+        img = decode_image_bytes(data, source, cv2.IMREAD_UNCHANGED)
+    except DataError as exc:
+        raise DataError(
+            f"{source}: compressed image ({msg.format!r}) cannot be decoded: "
+            f"{str(exc).removeprefix(f'{source}: ')}"
+        ) from None
     if img.ndim == 3 and img.shape[2] == 4:
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
     return img

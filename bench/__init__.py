@@ -15,78 +15,52 @@ One error summary (:mod:`lidarcam.bench.summary`) serves every benchmark: KITTI 
 :mod:`~lidarcam.bench.cone_stats`, :mod:`~lidarcam.bench.cone_findings`,
 :mod:`~lidarcam.bench.cone_plots`) and camera vs LiDAR
 (:mod:`~lidarcam.bench.camera_vs_lidar`).
+
+The names load on first use (:pep:`562`): the ``lidarcam`` parser imports this package
+(``lidarcam bench ...``), and ``lidarcam --help`` must not pay for OpenCV or matplotlib.
 """
 
-from lidarcam.bench.camera_vs_lidar import (
-    camera_range_summary,
-    dense_check,
-    grouped_camera_summary,
-    run_mono_bench,
-    run_stereo_bench,
-)
-from lidarcam.bench.cone_findings import FINDING_KINDS, find_problems
-from lidarcam.bench.cone_plots import plot_errors_by_distance, plot_top_view
-from lidarcam.bench.cone_settings import ConeBenchSettings
-from lidarcam.bench.cone_stats import range_error_statistics, sensor_summary
-from lidarcam.bench.cones import benchmark_cones, run_cone_bench
-from lidarcam.bench.kitti import (
-    EVAL_CLASSES,
-    KittiBenchSettings,
-    error_figure,
-    points_in_label_box,
-    rows_to_csv,
-    run_kitti_bench,
-    write_bench_outputs,
-)
-from lidarcam.bench.kitti_sigma import (
-    format_calibration,
-    reliability_summary,
-    sigma_calibration,
-    sigma_figure,
-)
-from lidarcam.bench.summary import (
-    DISTANCE_BINS_M,
-    bin_label,
-    bins_from_edges,
-    error_statistics,
-    grouped_statistics,
-    in_bin,
-    range_error_summary,
-    row_values,
-)
+from __future__ import annotations
 
-__all__ = [
-    "DISTANCE_BINS_M",
-    "EVAL_CLASSES",
-    "FINDING_KINDS",
-    "ConeBenchSettings",
-    "KittiBenchSettings",
-    "benchmark_cones",
-    "bin_label",
-    "bins_from_edges",
-    "camera_range_summary",
-    "dense_check",
-    "error_figure",
-    "error_statistics",
-    "find_problems",
-    "format_calibration",
-    "grouped_camera_summary",
-    "grouped_statistics",
-    "in_bin",
-    "plot_errors_by_distance",
-    "plot_top_view",
-    "points_in_label_box",
-    "range_error_statistics",
-    "range_error_summary",
-    "reliability_summary",
-    "row_values",
-    "rows_to_csv",
-    "run_cone_bench",
-    "run_kitti_bench",
-    "run_mono_bench",
-    "run_stereo_bench",
-    "sensor_summary",
-    "sigma_calibration",
-    "sigma_figure",
-    "write_bench_outputs",
-]
+from lidarcam.lazy import lazy_exports
+
+# public name -> the module (of this package) that defines it
+_WHERE = {
+    "camera_range_summary": "camera_vs_lidar",
+    "dense_check": "camera_vs_lidar",
+    "grouped_camera_summary": "camera_vs_lidar",
+    "run_mono_bench": "camera_vs_lidar",
+    "run_stereo_bench": "camera_vs_lidar",
+    "FINDING_KINDS": "cone_findings",
+    "find_problems": "cone_findings",
+    "plot_errors_by_distance": "cone_plots",
+    "plot_top_view": "cone_plots",
+    "ConeBenchSettings": "cone_settings",
+    "range_error_statistics": "cone_stats",
+    "sensor_summary": "cone_stats",
+    "benchmark_cones": "cones",
+    "run_cone_bench": "cones",
+    "EVAL_CLASSES": "kitti",
+    "KittiBenchSettings": "kitti",
+    "error_figure": "kitti",
+    "points_in_label_box": "kitti",
+    "rows_to_csv": "kitti",
+    "run_kitti_bench": "kitti",
+    "write_bench_outputs": "kitti",
+    "format_calibration": "kitti_sigma",
+    "reliability_summary": "kitti_sigma",
+    "sigma_calibration": "kitti_sigma",
+    "sigma_figure": "kitti_sigma",
+    "DISTANCE_BINS_M": "summary",
+    "bin_label": "summary",
+    "bins_from_edges": "summary",
+    "error_statistics": "summary",
+    "grouped_statistics": "summary",
+    "in_bin": "summary",
+    "range_error_summary": "summary",
+    "row_values": "summary",
+}
+
+__all__ = sorted(_WHERE)
+
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)

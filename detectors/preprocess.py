@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from lidarcam.errors import ConfigError, DataError
@@ -28,7 +27,8 @@ from lidarcam.errors import ConfigError, DataError
 RESIZE_MODES = ("letterbox", "stretch")
 CHANNEL_ORDERS = ("rgb", "bgr")
 ANCHORS = ("centre", "top-left")
-INTERPOLATIONS = {"linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC, "area": cv2.INTER_AREA}
+# resize filters by name -> the OpenCV flag (looked up when used: OpenCV loads on first use)
+INTERPOLATIONS = {"linear": "INTER_LINEAR", "cubic": "INTER_CUBIC", "area": "INTER_AREA"}
 
 
 @dataclass(frozen=True)
@@ -157,9 +157,11 @@ def preprocess(
         spec: the model family's :class:`PreprocessSpec`.
         origin_xy: top-left of this crop in the full image (pixels), for tiles.
     """
+    import cv2
+
     h, w = image_bgr.shape[:2]
     H, W = input_hw
-    interpolation = INTERPOLATIONS[spec.interpolation]
+    interpolation = getattr(cv2, INTERPOLATIONS[spec.interpolation])
     if spec.resize == "letterbox":
         new_h, new_w, top, left = letterbox_geometry((h, w), (H, W), spec.anchor)
         resized = image_bgr

@@ -26,7 +26,6 @@ batch runs in this process instead, with the same results.
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import os
 import pickle
 import traceback
@@ -100,6 +99,8 @@ def _pickles(fn, items) -> str | None:
 
 
 def _context():
+    import multiprocessing  # on first use: the core face imports this module
+
     methods = multiprocessing.get_all_start_methods()
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 

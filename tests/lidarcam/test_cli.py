@@ -50,7 +50,7 @@ def test_a_missing_add_function_is_an_error(monkeypatch):
 def test_building_the_parser_imports_nothing_heavy():
     code = (
         "import sys, lidarcam.cli; lidarcam.cli.build_parser(); "
-        "print(sorted(m for m in ('matplotlib', 'onnxruntime', 'open3d') "
+        "print(sorted(m for m in ('matplotlib', 'onnxruntime', 'open3d', 'cv2', 'rosbags') "
         "if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

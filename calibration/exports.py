@@ -152,17 +152,6 @@ def write_extrinsics(
         )
         paths.append(write_text_atomic(out / KITTI_OBJECT_FILE, kitti_object_text(T_cam_lidar)))
     if export_ros:
-        paths.append(write_ros_export(out, T_cam_lidar, parent_frame, child_frame))
+        ros = ros_static_transform_lines(T_cam_lidar, parent_frame, child_frame)
+        paths.append(write_text_atomic(out / ROS_FILE, ros))
     return paths
-
-
-def write_ros_export(
-    out: str | os.PathLike,
-    T_cam_lidar: np.ndarray,
-    parent_frame: str = "lidar",
-    child_frame: str = "camera",
-) -> Path:
-    """Write ``OUT/static_transform_publisher.txt`` (see :func:`ros_static_transform_lines`)."""
-    return write_text_atomic(
-        Path(out) / ROS_FILE, ros_static_transform_lines(T_cam_lidar, parent_frame, child_frame)
-    )

@@ -43,6 +43,7 @@ _WHERE = {
     "EVAL_CLASSES": "kitti",
     "KittiBenchSettings": "kitti",
     "error_figure": "kitti",
+    "has_3d_truth": "kitti",
     "points_in_label_box": "kitti",
     "rows_to_csv": "kitti",
     "run_kitti_bench": "kitti",

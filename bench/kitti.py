@@ -1,8 +1,9 @@
 """``lidarcam bench kitti``: LiDAR (and camera) range error against KITTI labels.
 
 Ground truth per labelled object: the range from the cam0_rect origin to the nearest point of
-its 3-D box, and the box centre. A frame that cannot be read is listed with its reason and
-the others still run.
+its 3-D box, and the box centre. A label carrying KITTI's "not set" 3-D values has no 3-D
+truth: it is listed (``has_3d_truth`` false), not scored, and counted in ``n_no_3d_truth``.
+A frame that cannot be read is listed with its reason and the others still run.
 """
 
 from __future__ import annotations
@@ -62,9 +63,20 @@ def points_in_label_box(points_cam0rect: np.ndarray, label: KittiLabel) -> int:
     return int(inside.sum())
 
 
+def has_3d_truth(label: KittiLabel) -> bool:
+    """False when a (non-DontCare) label carries KITTI's "not set" 3-D values (devkit:
+    location -1000 -1000 -1000, rotation_y -10, dimensions -1 -1 -1): a 2-D box only."""
+    return not (
+        all(v == -1000.0 for v in label.location)
+        or label.rotation_y == -10.0
+        or all(v == -1.0 for v in label.dimensions_hwl)
+    )
+
+
 def _object_row(frame: str, label: KittiLabel, n_gt: int, est, settings) -> dict:
-    gt_d = label.nearest_surface_distance_m()
-    gt_c = label.center_m
+    truth = has_3d_truth(label)
+    gt_d = label.nearest_surface_distance_m() if truth else None
+    gt_c = label.center_m if truth else None
     row = {
         "frame": frame,
         "class": label.type,
@@ -72,10 +84,12 @@ def _object_row(frame: str, label: KittiLabel, n_gt: int, est, settings) -> dict
         "truncated": label.truncated,
         "box_height_px": label.box_xyxy[3] - label.box_xyxy[1],
         "gt_points": n_gt,
-        "true_distance_m": round(gt_d, 4),
-        "true_center_m": [round(float(v), 4) for v in gt_c],
+        "has_3d_truth": truth,
+        "true_distance_m": round(gt_d, 4) if truth else None,
+        "true_center_m": [round(float(v), 4) for v in gt_c] if truth else None,
         "evaluated": bool(
-            label.type in settings.classes
+            truth
+            and label.type in settings.classes
             and label.occluded <= settings.max_occlusion
             and n_gt >= settings.min_points
         ),
@@ -100,9 +114,9 @@ def _object_row(frame: str, label: KittiLabel, n_gt: int, est, settings) -> dict
             distance_m=est.distance_m,
             center_m=est.center_m,
         )
-        if est.distance_m is not None:
+        if est.distance_m is not None and truth:
             row["distance_error_m"] = round(est.distance_m - gt_d, 4)
-        if est.center_m is not None:
+        if est.center_m is not None and truth:
             row["center_error_m"] = round(float(np.linalg.norm(np.asarray(est.center_m) - gt_c)), 4)
     return row
 
@@ -164,7 +178,11 @@ def run_kitti_bench(
         "bad_frames": bad,
         "settings": asdict(settings),
         "n_labels": len(rows),
+        "n_no_3d_truth": sum(not r["has_3d_truth"] for r in rows),
         "n_evaluated": len(scored),
+        "scored_on": "evaluated labels"
+        if isinstance(boxes, str)
+        else "evaluated labels the detector found (IoU >= 0.5)",
         "lidar": grouped_statistics(scored),
         **reliability_summary(scored),
         "sigma_calibration": sigma_calibration(scored),
@@ -215,7 +233,13 @@ def _bench_frame(dataset, frame, boxes, settings, camera_range):
         ]  # non-DontCare order, like ``pairs``
         matched = {i: objects[j] for i, j in enumerate(det_of_label) if j is not None}
     rows = [
-        _object_row(frame, lab, points_in_label_box(pts_ref, lab), matched.get(i), settings)
+        _object_row(
+            frame,
+            lab,
+            points_in_label_box(pts_ref, lab) if has_3d_truth(lab) else 0,
+            matched.get(i),
+            settings,
+        )
         for i, lab in pairs
     ]
     if camera_range is not None:
@@ -238,6 +262,8 @@ def _add_camera(row: dict, est, label: KittiLabel) -> None:
     if est is None or est.distance_m is None:
         return
     row["camera_distance_m"] = float(est.distance_m)
+    if not row["has_3d_truth"]:  # an estimate, nothing to score it against
+        return
     row["camera_distance_error_m"] = round(float(est.distance_m) - row["true_distance_m"], 4)
     if est.center_m is not None:
         row["camera_center_m"] = [float(v) for v in est.center_m]

@@ -30,17 +30,18 @@ import numpy as np
 
 from lidarcam.camera import CameraModel
 from lidarcam.errors import ConfigError, DataError
-from lidarcam.fusion.border import beyond_border_points, border_sides, extend_past_border
+from lidarcam.fusion.arrays import median, percentile_linear, row_norms, take_rows
+from lidarcam.fusion.border import border_sides, extend_past_border
 from lidarcam.fusion.clusters import range_adaptive_clusters
 from lidarcam.fusion.ground import fit_ground_plane, ground_mask
-from lidarcam.fusion.priors import class_prior
+from lidarcam.fusion.priors import class_prior, max_extent_m
 from lidarcam.fusion.selection import Selection, assign_clusters, box_frustum
 from lidarcam.fusion.settings import FusionSettings
 from lidarcam.fusion.shape import ground_basis, object_box
 from lidarcam.fusion.uncertainty import ObjectDiagnostics, object_sigmas, sigma_reasons
 from lidarcam.geometry import as_points, check_transform, transform_points
 from lidarcam.limits import limits
-from lidarcam.projection import Projection, project_valid
+from lidarcam.projection import Projection, project_with_beyond
 
 
 @dataclass
@@ -162,7 +163,8 @@ def fuse_boxes(
     Returns:
         One ``ObjectEstimate`` per box, in the order given, plus the projection.
     """
-    pts = as_points(points_lidar, "points_lidar")[:, :3]
+    cloud = as_points(points_lidar, "points_lidar")
+    pts = cloud[:, :3]
     if settings.method not in ("cluster", "shrink"):
         raise ConfigError(f"fusion method must be 'cluster' or 'shrink', got {settings.method!r}")
     T_cam_lidar = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
@@ -185,13 +187,24 @@ def fuse_boxes(
         (_OFF_IMAGE if why is not None else _clipped(b, camera), lab, sc)
         for (b, lab, sc), why in zip(parsed, bad, strict=True)
     ]
-    proj = project_valid(pts, T_cam_lidar, camera, 0.1)
-    fov_lidar = pts[proj.index]
+    # The points past the left/right border in the rows of the boxes cut by it: found in the
+    # projection's pass (the object of a cut box is followed past the border, below).
+    cut_rows = [
+        b[1::2]
+        for (b, _, _), why in zip(parsed, bad, strict=True)
+        if why is None and any(border_sides(b, camera))
+    ]
+    rows = None
+    if settings.method == "cluster" and cut_rows:
+        rows = (min(r[0] for r in cut_rows), max(r[1] for r in cut_rows))
+    proj, beyond_uv, beyond_index = project_with_beyond(pts, T_cam_lidar, camera, 0.1, rows)
+    # np.take on the whole contiguous rows: the same values as pts[index], several times faster
+    fov_lidar = np.ascontiguousarray(take_rows(cloud, proj.index)[:, :3])
     plane = fit_ground_plane(fov_lidar, settings.ground) if settings.remove_ground else None
     ground = ground_mask(fov_lidar, plane, settings.ground.clearance_m)
     keep = np.flatnonzero(~ground)
-    uv = proj.uv[keep]
-    P = transform_points(T_ref_lidar, fov_lidar[keep])
+    uv = take_rows(proj.uv, keep)
+    P = transform_points(T_ref_lidar, take_rows(fov_lidar, keep))
     cloud_index = proj.index[keep]
     up_ref = T_ref_lidar[:3, :3] @ (
         plane[:3] if plane is not None else np.asarray(settings.ground.up, dtype=np.float64)
@@ -200,8 +213,7 @@ def fuse_boxes(
     if plane is not None:  # plane n.p + d = 0 in LiDAR -> n_ref.p = -d + n_ref.t in ref
         ground_offset = float(-plane[3] + up_ref @ T_ref_lidar[:3, 3])
     basis = ground_basis(up_ref)
-    order_u = np.argsort(uv[:, 0], kind="stable")
-    u_sorted = uv[order_u, 0]
+    u_all, v_all = np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1])
     fy = float(camera.K[1, 1])
     T_ref_cam = T_ref_lidar @ np.linalg.inv(T_cam_lidar)
 
@@ -215,14 +227,14 @@ def fuse_boxes(
         w, h = box[2] - box[0], box[3] - box[1]
         x1, x2 = box[0] - margin * w, box[2] + margin * w
         y1, y2 = box[1] - margin * h, box[3] + margin * h
-        lo, hi = np.searchsorted(u_sorted, [x1, x2])
-        idx = order_u[lo:hi]
-        v = uv[idx, 1]
-        return idx[(v >= y1) & (v <= y2)]
+        # the points with x1 <= u < x2, y1 <= v <= y2, in the order of u (ties: of index);
+        # one scan per box is much cheaper than sorting every point by u
+        idx = np.flatnonzero((u_all >= x1) & (u_all < x2) & (v_all >= y1) & (v_all <= y2))
+        return idx[np.argsort(np.take(u_all, idx), kind="stable")]
 
     def inside(idx, box, shrink):
         w, h = box[2] - box[0], box[3] - box[1]
-        u, v = uv[idx, 0], uv[idx, 1]
+        u, v = np.take(u_all, idx), np.take(v_all, idx)
         return (
             (u >= box[0] + shrink * w)
             & (u <= box[2] - shrink * w)
@@ -242,9 +254,12 @@ def fuse_boxes(
         # One clustering of the points in any box's frustum, with a range-adaptive voxel.
         labels = np.full(P.shape[0], -1, dtype=np.int64)
         if cand:
-            union = np.unique(np.concatenate(cand))
+            in_any = np.zeros(P.shape[0], dtype=bool)  # the sorted union of the candidates
+            for idx in cand:
+                in_any[idx] = True
+            union = np.flatnonzero(in_any)
             labels[union] = range_adaptive_clusters(
-                P[union] - T_ref_cam[:3, 3],
+                take_rows(P, union) - T_ref_cam[:3, 3],
                 settings.voxel_m,
                 10.0,
                 settings.voxel_min_m,
@@ -279,13 +294,11 @@ def fuse_boxes(
         used = cloud_index[sel]
         cut = settings.method == "cluster" and any(border_sides(box, camera))
         if n:
-            pts_obj = P[sel]
+            pts_obj = take_rows(P, sel)
             if cut:  # the object goes on past the image border, and the LiDAR sees it there
                 if past is None:
-                    rows = [b[1::2] for b, _, _ in parsed if any(border_sides(b, camera))]
-                    rows = (min(r[0] for r in rows), max(r[1] for r in rows))
                     past = _past_border(
-                        pts, T_cam_lidar, T_ref_lidar, camera, plane, settings, rows
+                        cloud, beyond_uv, beyond_index, T_ref_lidar, plane, settings
                     )
                 more = extend_past_border(
                     pts_obj - T_ref_cam[:3, 3],
@@ -293,13 +306,13 @@ def fuse_boxes(
                     past[1],
                     box,
                     camera,
-                    1.5 * float(np.hypot(prior.length_m, prior.width_m)) + 0.5,
+                    max_extent_m(prior),
                     lambda q: range_adaptive_clusters(
                         q, settings.voxel_m, 10.0, settings.voxel_min_m, settings.voxel_max_m
                     ),
-                    uv[sel],
+                    take_rows(uv, sel),
                 )
-                pts_obj = np.vstack([pts_obj, past[0][more]])
+                pts_obj = np.vstack([pts_obj, take_rows(past[0], more)])
                 used = np.concatenate([used, past[2][more]])
             center, distance = object_box(
                 pts_obj,
@@ -314,13 +327,14 @@ def fuse_boxes(
                 r_box = frusta[k][3][frusta[k][1]]
             else:
                 in_box = candidates(box, 0.0)
-                r_box = np.sqrt((P[in_box[inside(in_box, box, 0.0)]] ** 2).sum(axis=1))
-            r_sel = np.sqrt((pts_obj**2).sum(axis=1))
-            spread = float(np.subtract(*np.percentile(r_sel, [90, 10]))) if n > 2 else 0.0
+                r_box = row_norms(take_rows(P, in_box[inside(in_box, box, 0.0)]))
+            r_sel = row_norms(pts_obj)
+            spread = percentile_linear(r_sel, 90) - percentile_linear(r_sel, 10) if n > 2 else 0.0
             diag = replace(
                 _diagnostics(box, selection, distance, uv, r_box, camera),
                 range_spread_m=spread,
                 shared=bool(not selection.note and shared_points[sel].any()),
+                box_score=float(score),
             )
             sigma_d, sigma_c, terms = object_sigmas(diag, prior)
         else:
@@ -355,11 +369,10 @@ def fuse_boxes(
     return FusionResult(objects, proj, ground, plane)
 
 
-def _past_border(pts, T_cam_lidar, T_ref_lidar, camera, plane, settings, rows):
-    """(P (M, 3) reference frame, uv (M, 2), cloud index (M,)) of the non-ground points in
-    front of the camera that project past the left or right image border, in ``rows``."""
-    uv, index = beyond_border_points(pts, T_cam_lidar, camera, 0.1, rows)
-    lidar = pts[index]
+def _past_border(cloud, uv, index, T_ref_lidar, plane, settings):
+    """(P (M, 3) reference frame, uv (M, 2), cloud index (M,)) of the non-ground points among
+    the points past the image border (pixels ``uv``, ``index`` into the (N, >=3) ``cloud``)."""
+    lidar = take_rows(cloud, index)[:, :3]
     off = ~ground_mask(lidar, plane, settings.ground.clearance_m)
     return transform_points(T_ref_lidar, lidar[off]), uv[off], index[off]
 
@@ -422,7 +435,7 @@ def _diagnostics(box, selection, distance, uv, r_box, camera):
 
 
 def _median_depth(P: np.ndarray, sel: np.ndarray) -> float:
-    return float(np.median(P[sel, 2])) if sel.size else np.inf
+    return median(np.take(P[:, 2], sel)) if sel.size else np.inf
 
 
 _GRID16 = np.linspace(0.0, 1.0, 16)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from lidarcam.camera import CameraModel
+from lidarcam.fusion.arrays import row_norms, take_rows
 
 BORDER_PX = 2.0  # a box side this close to the image edge is taken as cut by it
 
@@ -83,19 +84,17 @@ def extend_past_border(
     if object_ref.shape[0] == 0 or beyond_ref.shape[0] == 0 or not (left or right):
         return np.zeros(0, np.int64)
     u, v = beyond_uv[:, 0], beyond_uv[:, 1]
-    r_obj = np.sqrt((object_ref**2).sum(axis=1))
-    r = np.sqrt((beyond_ref**2).sum(axis=1))
+    r_obj = row_norms(object_ref)
+    r = row_norms(beyond_ref)
     side = (u < 0) if left and not right else (u >= camera.width) if right and not left else True
     # Within reach of the object: its points' bounding box grown by the class's size.
-    lo, hi = object_ref.min(axis=0) - max_extent_m, object_ref.max(axis=0) + max_extent_m
-    near = np.flatnonzero(
-        side
-        & (v >= box[1])
-        & (v <= box[3])
-        & (r >= r_obj.min() - max_extent_m)
-        & (r <= r_obj.max() + max_extent_m)
-        & np.all((beyond_ref >= lo) & (beyond_ref <= hi), axis=1)
-    )
+    within = side & (v >= box[1]) & (v <= box[3])
+    within &= (r >= r_obj.min() - max_extent_m) & (r <= r_obj.max() + max_extent_m)
+    for i in range(3):  # column by column: the same test as on the (M, 3) array, faster
+        c = object_ref[:, i]
+        b = beyond_ref[:, i]
+        within &= (b >= c.min() - max_extent_m) & (b <= c.max() + max_extent_m)
+    near = np.flatnonzero(within)
     if near.size == 0:
         return near.astype(np.int64)
     # The object's points next to the border carry the connection past it.
@@ -107,7 +106,7 @@ def extend_past_border(
         if right:
             edge |= u_obj >= box[2] - 0.25 * w
         if np.count_nonzero(edge) >= 3:
-            band = object_ref[edge]
-    labels = cluster(np.vstack([band, beyond_ref[near]]))
+            band = take_rows(object_ref, edge)
+    labels = cluster(np.vstack([band, take_rows(beyond_ref, near)]))
     own = np.bincount(labels[: band.shape[0]]).argmax()
     return near[labels[band.shape[0] :] == own].astype(np.int64)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lidarcam.fusion.arrays import percentile_linear, take_rows
 from lidarcam.geometry import dot3
 from lidarcam.plane import fit_ground_ransac
 
@@ -63,11 +64,11 @@ def fit_ground_plane(
         return None
     height = dot3(points, up)
     # Candidates: the lower part of the cloud (the ground is below most objects).
-    low = np.flatnonzero(height <= np.percentile(height, CANDIDATE_PERCENTILE))
+    low = np.flatnonzero(height <= percentile_linear(height, CANDIDATE_PERCENTILE))
     rng = np.random.default_rng(seed)
     if low.size > settings.sample:
         low = rng.choice(low, settings.sample, replace=False)
-    cand = points[low]
+    cand = take_rows(points, low)
     fit = fit_ground_ransac(
         cand,
         up,

@@ -10,6 +10,9 @@ here); Formula Student cones use the FSG rule-book sizes.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -72,4 +75,21 @@ def find_prior(
 
 def class_prior(label: str | None) -> ClassPrior:
     """The size prior of a class name; a generic one for unknown classes."""
+    try:
+        return _cached_prior(label)  # called per box and per candidate: parse a name once
+    except TypeError:  # an unhashable label
+        return _prior(label)
+
+
+def _prior(label) -> ClassPrior:
     return (find_prior(label) if label else None) or DEFAULT_PRIOR
+
+
+_cached_prior = lru_cache(maxsize=512)(_prior)
+
+
+@lru_cache(maxsize=512)
+def max_extent_m(prior: ClassPrior) -> float:
+    """How far (metres) the points of one object of this class may spread: 1.5 times its
+    footprint's diagonal plus 0.5 m (a cluster larger than this is several objects)."""
+    return 1.5 * float(np.hypot(prior.length_m, prior.width_m)) + 0.5

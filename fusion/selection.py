@@ -15,7 +15,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lidarcam.fusion.priors import class_prior
+from lidarcam.fusion.arrays import row_norms, take_rows
+from lidarcam.fusion.priors import class_prior, max_extent_m
 from lidarcam.fusion.settings import FusionSettings
 
 
@@ -71,9 +72,8 @@ def box_frustum(
     in_box = inside(idx, box, settings.shrink)
     if not in_box.any():
         return None
-    pts = P[idx]
-    ranges = np.sqrt((pts**2).sum(axis=1))
-    return idx, in_box, pts, ranges, labels[idx], uv[idx]
+    pts = take_rows(P, idx)
+    return idx, in_box, pts, row_norms(pts), np.take(labels, idx), take_rows(uv, idx)
 
 
 def assign_clusters(
@@ -100,6 +100,7 @@ def assign_clusters(
         choose_cluster(fr, b, lab, fy, settings, owned)
         for fr, (b, lab, _) in zip(frusta, parsed, strict=True)
     ]
+    unowned = list(proposals)  # each box's choice among all the points, for the check below
     result: list = [empty] * len(parsed)
     # The best open proposal from a heap (highest score, then lowest box number); an entry
     # is stale once its box's proposal changed. Only boxes whose frustum's pixel extent
@@ -137,13 +138,13 @@ def assign_clusters(
     # Two objects side by side at the same depth (people walking together) can hold one
     # cluster that the first box took whole: a box left with a depth its size rules out may
     # share the points of the overlapping box, flagged.
-    for k, (box, label, _) in enumerate(parsed):
+    for k in range(len(parsed)):
         if frusta[k] is None:
             continue
         strict_now = strict_depth_weight(result[k], settings)
         if strict_now >= 0.8:
             continue
-        shared = choose_cluster(frusta[k], box, label, fy, settings, np.zeros(n_points, dtype=bool))
+        shared = unowned[k]  # = choose_cluster(frusta[k], ...) with no point owned
         strict_shared = strict_depth_weight(shared, settings)
         if strict_shared > 1.3 * strict_now and strict_shared >= 0.5:
             result[k] = shared._replace(note="shares points with an overlapping box")
@@ -206,8 +207,8 @@ def choose_cluster(
     starts = np.concatenate(([0], np.flatnonzero(sorted_lab[1:] != sorted_lab[:-1]) + 1))
     counts = np.diff(np.append(starts, sorted_lab.size))
     top = np.argsort(-counts, kind="stable")[:6]
-    g = pts[members_all]
-    guv = uv_box[members_all]
+    g = take_rows(pts, members_all)
+    guv = take_rows(uv_box, members_all)
     stats = np.stack([g[:, 0], g[:, 2], guv[:, 0], guv[:, 1]], axis=1)
     lo = np.minimum.reduceat(stats, starts, axis=0)[top]
     hi = np.maximum.reduceat(stats, starts, axis=0)[top]
@@ -216,11 +217,12 @@ def choose_cluster(
     prior = class_prior(label)
     box_w, box_h = box[2] - box[0], box[3] - box[1]
     z_expected = fy * prior.height_m / max(box_h, 1.0)
-    max_extent = 1.5 * float(np.hypot(prior.length_m, prior.width_m)) + 0.5
+    max_extent = max_extent_m(prior)
     n_c = counts[top].astype(np.float64)
     total = n_all[sorted_lab[starts[top]]].astype(np.float64)
-    fill = np.clip((hi[:, 2] - lo[:, 2]) / box_w, 0.05, 1.0) * np.clip(
-        (hi[:, 3] - lo[:, 3]) / box_h, 0.05, 1.0
+    # np.clip as minimum(maximum()): the same values, without clip's overhead on 6 numbers
+    fill = np.minimum(np.maximum((hi[:, 2] - lo[:, 2]) / box_w, 0.05), 1.0) * np.minimum(
+        np.maximum((hi[:, 3] - lo[:, 3]) / box_h, 0.05), 1.0
     )
     candidates = [
         (
@@ -246,7 +248,7 @@ def choose_cluster(
             if part.size >= 3:
                 r_part = ranges[part]
                 n_frustum = np.count_nonzero((spill >= r_part.min()) & (spill <= r_part.max()))
-                pp, pu = pts[part], uv_box[part]
+                pp, pu = take_rows(pts, part), take_rows(uv_box, part)
                 f = min(max(np.ptp(pu[:, 0]) / box_w, 0.05), 1.0) * min(
                     max(np.ptp(pu[:, 1]) / box_h, 0.05), 1.0
                 )

@@ -169,6 +169,6 @@ def _fit_inside_rays(full, spans, axes, basis, side_rays):
             gap = (corners @ n).min()
             if gap < 0 and abs(n[axis]) > 1e-6:
                 shift += -gap / n[axis]
-        shift = float(np.clip(shift, lo_shift, hi_shift))
+        shift = float(min(max(shift, lo_shift), hi_shift))  # np.clip, on floats
         full[axis] = [full[axis][0] + shift, full[axis][1] + shift]
     return [tuple(f) for f in full]

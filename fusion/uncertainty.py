@@ -6,8 +6,16 @@ the frame says about it, as independent error terms added in quadrature:
 - **sampling**: the spacing of the LiDAR points on the object (its range times the angle
   between neighbouring points, measured from the points in the box), plus the range noise;
   the nearest surface can fall between two beams;
-- **completion**: the part of the object the class's size has to supply (a tenth of the
-  class's length and width, more for the centre, which is mostly completion);
+- **completion**: the part of the object the class's size has to supply: for a rigid object
+  (a car) a sliver of its length (its near face is seen); for a person (a class narrower
+  than 1 m) a share of the box width, where the arms and legs swing;
+- **thin parts**: a rider (a person class longer than twice its width: cyclist, bicycle,
+  motorcycle) reaches past the body with wheels and bars that no beam may hit, likely when
+  its points are few: half its length beyond its width, times the chance that none of its
+  points fell on them;
+- **detector box**: a box with a score below 1 (a detector's; label boxes and boxes given
+  without a score count as exact) has sides that may be off, and the completion places
+  the object between them: a share of the class's footprint;
 - **partial box**: a box cut by the image border hides part of the object, whose nearest
   point may lie outside the image: up to half the class's length;
 - **occluder in front**: points nearer than the object cover part of the box: the visible
@@ -20,6 +28,10 @@ the frame says about it, as independent error terms added in quadrature:
   disagrees with it, part of that disagreement is an error;
 - **few points**: fewer points than the box's point density leads one to expect for an
   object of its size.
+
+The centre adds its own terms to the distance's: the box's heading (a guess when the points
+are few against the object's size) and the depth the points do not cover (one face seen:
+the centre is that face plus half a typical length).
 
 An estimate is ``reliable`` when nothing rules it out (no points, too few points, a box
 mostly hidden by nearer ones, depth contradicting the box size, points shared with a
@@ -35,9 +47,12 @@ import numpy as np
 
 from lidarcam.fusion.priors import ClassPrior
 
-# The global constants of the model (not per class): the LiDAR's range noise, the share of
-# the point spacing by which the nearest surface is missed, the weight of the depth cue's
-# disagreement, and how sharply a runner-up cluster's score turns into a chance of being right.
+# The constants of the model (shares of class sizes, not per-class values): the LiDAR's range
+# noise, the share of the point spacing by which the nearest surface is missed, the weight of
+# the depth cue's disagreement, how sharply a runner-up cluster's score turns into a chance
+# of being right, and the shares below. THIN_HIT_SHARE, BOX_SHARE, CENTER_SPACING_FACTOR and
+# CENTER_UNSEEN_SHARE were chosen on the 18 labelled KITTI frames with a held-out check
+# (chosen on the even frames, scored on the odd ones and the other way round; docs/benchmarks.md).
 RANGE_NOISE_M = 0.02
 SPACING_SHARE = 0.25
 DEPTH_SHARE = 0.25
@@ -46,6 +61,12 @@ PARTIAL_SHARE = 0.5
 OCCLUDER_SHARE = 0.1
 PERSON_SHARE = 0.2  # of a person's box width: where the limbs are
 RIGID_SHARE = 0.005  # of a rigid object's length: its near face is seen
+THIN_HIT_SHARE = 1 / 20  # of a rider's points that fall on its thin parts (wheels, bars)
+BOX_SHARE = 0.025  # of the class's footprint: where a detector box's sides put it
+# The centre's own terms: the heading (the point spacing over the object's size, times this
+# factor, of its length) and this share of the depth the points do not cover.
+CENTER_SPACING_FACTOR = 1.5
+CENTER_UNSEEN_SHARE = 0.15
 
 REASONS = {
     "partial": "partial box at the image border",
@@ -55,6 +76,8 @@ REASONS = {
     "depth": "LiDAR depth and box size disagree",
     "sampling": "sparse points at this range",
     "completion": "object mostly unseen",
+    "thin": "thin parts unseen",
+    "box": "detector box placement",
 }
 
 
@@ -74,6 +97,8 @@ class ObjectDiagnostics:
         expected_points: points the box's density promises for an object filling it.
         range_spread_m: 10-90 % spread of the object's point ranges (metres).
         shared: most of its points also lie in an overlapping box (one cluster, two boxes).
+        box_score: the box's score: 1 (labels, boxes given without a score) = an exact box;
+            below 1 (or not a number) = a detector's box, whose sides may be off.
     """
 
     n_points: int
@@ -87,6 +112,7 @@ class ObjectDiagnostics:
     expected_points: float
     range_spread_m: float = 0.0
     shared: bool = False
+    box_score: float = 1.0
 
     def to_json(self) -> dict:
         return {
@@ -103,9 +129,17 @@ def error_terms(diag: ObjectDiagnostics, prior: ClassPrior) -> dict[str, float]:
     # A rigid box (a car) shows its near face; the box of a person (narrower than 1 m: people,
     # riders) holds swinging arms and legs around the body the LiDAR sees.
     person = prior.width_m < 1.0
+    # A rider (a person class longer than twice its width: on a bicycle) reaches past the body
+    # with thin parts (wheels, bars) that no beam may hit: likely when its points are few.
+    rider = person and prior.length_m > 2 * prior.width_m
+    reach = (prior.length_m - prior.width_m) / 2
+    # A detector's box (score below 1, or none that is a number) has sides that may be off.
+    detector_box = not diag.box_score >= 1.0
     terms = {
         "sampling": float(np.hypot(RANGE_NOISE_M, SPACING_SHARE * spacing_m)),
         "completion": (PERSON_SHARE * prior.width_m) if person else RIGID_SHARE * prior.length_m,
+        "thin": reach * float(np.exp(-THIN_HIT_SHARE * diag.n_points)) if rider else 0.0,
+        "box": BOX_SHARE * size if detector_box else 0.0,
         "partial": PARTIAL_SHARE * prior.length_m if diag.border else 0.0,
         "occluder": OCCLUDER_SHARE * diag.front_share * size,
         "ambiguous": 0.0,
@@ -135,13 +169,15 @@ def object_sigmas(
     """(distance_sigma_m, center_sigma_m, error terms) of one object."""
     terms = error_terms(diag, prior)
     distance = float(np.sqrt(sum(v * v for v in terms.values())))
-    # The centre is the visible surface completed by the class's size: its own term is the
-    # unseen part of the object, 3 % of its length, more when few points cross it (the
-    # heading of the box is then a guess).
+    # The centre is the visible surface completed by the class's size: its own terms are the
+    # heading of the box (a guess when few points cross the object: the wider their spacing
+    # against its size, the more) and the depth the points do not cover, supplied by the
+    # class's length (one face seen: the centre is that face plus half a typical length).
     spacing_m = max(diag.range_m, 0.1) * diag.spacing_rad
     size = float(np.hypot(prior.length_m, prior.width_m))
-    unseen = prior.length_m * (0.03 + 2.0 * spacing_m / size)
-    center = float(np.hypot(distance, unseen))
+    heading = prior.length_m * CENTER_SPACING_FACTOR * spacing_m / size
+    unseen = CENTER_UNSEEN_SHARE * max(prior.length_m - diag.range_spread_m, 0.0)
+    center = float(np.sqrt(distance**2 + heading**2 + unseen**2))
     return distance, center, terms
 
 

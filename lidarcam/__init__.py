@@ -69,6 +69,7 @@ from lidarcam.projection import (
     camera_from_projection_matrix,
     project_points,
     project_valid,
+    project_with_beyond,
 )
 
 __all__ = [
@@ -95,6 +96,7 @@ __all__ = [
     "box_sdf",
     "box_sdf_gradient",
     "camera_from_projection_matrix",
+    "project_with_beyond",
     "check_rotation",
     "check_transform",
     "correct_ring_ranges",

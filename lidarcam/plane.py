@@ -128,7 +128,9 @@ def fit_plane_ransac(
         return None
     scored_all = max_eval_points is None or n <= max_eval_points
     scored = points if scored_all else points[rng.integers(0, n, max_eval_points)]
-    dist = np.abs(np.einsum("nk,pk->np", scored, normals) - d)  # (M, K)
+    # (M, K) distances; a product by a contiguous (3, K) copy: ~15x faster than the einsum
+    # (or a product by the transposed view) on this numpy
+    dist = np.abs(scored @ np.ascontiguousarray(normals.T) - d)
     counts = (dist < threshold_m).sum(axis=0)
     best = int(np.argmax(counts))
     if counts[best] < min_hypothesis_inliers:

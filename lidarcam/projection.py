@@ -64,39 +64,107 @@ def project_valid(
 
     Args:
         pts: (N, >=3) float32 or float64 finite LiDAR points (metres; extra columns
-            ignored); float32 stays float32
-            through the transform.
+            ignored); float32 stays float32 through the transform.
         T_cam_lidar: (4, 4) float64 rigid transform (as :func:`check_transform` returns it).
         camera: intrinsics of the image.
         min_depth_m: points closer than this (z, metres) are dropped.
     """
+    return _project(pts, T_cam_lidar, camera, min_depth_m, None)[0]
+
+
+def project_with_beyond(
+    pts: np.ndarray,
+    T_cam_lidar: np.ndarray,
+    camera: CameraModel,
+    min_depth_m: float,
+    rows: tuple[float, float],
+) -> tuple[Projection, np.ndarray, np.ndarray]:
+    """:func:`project_valid`, plus, from the same pass, the points in front of a
+    distortion-free pinhole camera that project left or right of the image within ``rows``
+    ((v_min, v_max) pixels, clipped to the image).
+
+    Returns:
+        (projection, uv (M, 2) float64 pixels, index (M,) int64 into ``pts``) — the last two
+        the same as :func:`lidarcam.fusion.border.beyond_border_points` gives (u and v by a
+        division by depth, as there); empty for other camera models.
+    """
+    return _project(pts, T_cam_lidar, camera, min_depth_m, rows)
+
+
+def _project(pts, T_cam_lidar, camera, min_depth_m, rows):
+    """(Projection, beyond uv, beyond index) of :func:`project_with_beyond`; ``rows`` None:
+    no beyond-border points (empty arrays)."""
     # Columns as contiguous arrays: elementwise work on them is several times faster than on
-    # the strided columns of an (N, 3) array (this is the hot path of fusion).
+    # the strided columns of an (N, 3) array (this is the hot path of fusion). Every value is
+    # computed by the same elementwise expressions whether or not the points were culled
+    # before, so culling early (depth, then u, then v) changes no number.
     x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))
     T_cam_lidar = T_cam_lidar.astype(pts.dtype)  # float32 sweeps stay float32
     r = T_cam_lidar[2]
     zc = x * r[0] + y * r[1] + z * r[2] + r[3]
     front = np.flatnonzero(zc > min_depth_m)
-    x, y, z, zc = x[front], y[front], z[front], zc[front]
+    x, y, z, zc = (np.take(a, front) for a in (x, y, z, zc))
     r0, r1 = T_cam_lidar[0], T_cam_lidar[1]
     xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
-    yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
+    beyond_uv, beyond_index = np.zeros((0, 2)), np.zeros(0, np.int64)
     if camera.model == "pinhole" and not camera.D.any():
         K = camera.K
         inv_z = 1.0 / zc
-        u = (K[0, 0] * xc + K[0, 1] * yc) * inv_z + K[0, 2]
-        v = K[1, 1] * yc * inv_z + K[1, 2]
-        ok = (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
-        uv = np.stack([u[ok], v[ok]], axis=1)
+        skew = K[0, 1] != 0.0
+        if skew:
+            yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
+            u = (K[0, 0] * xc + K[0, 1] * yc) * inv_z + K[0, 2]
+        else:  # K01 * yc is a signed zero: adding it changes no value
+            u = (K[0, 0] * xc) * inv_z + K[0, 2]
+        cols = np.flatnonzero((u >= 0) & (u < camera.width))
+        y_c = np.take(yc, cols) if skew else _row(x, y, z, r1, cols)
+        v = K[1, 1] * y_c * np.take(inv_z, cols) + K[1, 2]
+        in_rows = (v >= 0) & (v < camera.height)
+        ok = cols[in_rows]
+        uv = np.stack([np.take(u, ok), v[in_rows]], axis=1)
+        yc_ok = y_c[in_rows]
+        if rows is not None:
+            beyond_uv, beyond_index = _beyond(x, y, z, xc, zc, u, r1, front, camera, rows)
     else:
+        yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
         points_cam = np.stack([xc, yc, zc], axis=1)
         uv, ok = camera.project(points_cam)
         ok &= camera.in_image(uv)
         uv = uv[ok]
-    index = front[ok]
-    points_cam = np.stack([xc[ok], yc[ok], zc[ok]], axis=1).astype(np.float64)
+        ok = np.flatnonzero(ok)
+        yc_ok = np.take(yc, ok)
+    index = np.take(front, ok)
+    points_cam = np.stack([np.take(xc, ok), yc_ok, np.take(zc, ok)], axis=1).astype(np.float64)
     uv = uv.astype(np.float64)
-    return Projection(uv, points_cam[:, 2].copy(), index.astype(np.int64), points_cam)
+    projection = Projection(uv, points_cam[:, 2].copy(), index.astype(np.int64), points_cam)
+    return projection, beyond_uv, beyond_index
+
+
+def _row(x, y, z, row, at):
+    """``x * row[0] + y * row[1] + z * row[2] + row[3]`` at positions ``at`` only."""
+    x, y, z = np.take(x, at), np.take(y, at), np.take(z, at)
+    return x * row[0] + y * row[1] + z * row[2] + row[3]
+
+
+def _beyond(x, y, z, xc, zc, u, r1, front, camera, rows):
+    """The front points left or right of the image within ``rows``: (uv, index into the
+    cloud), u and v as ``(K @ p) / z`` (a division, not the projection's product by 1/z)."""
+    K = camera.K
+    # A superset first (u by 1/z and by division differ by far less than a pixel) ...
+    near = np.flatnonzero((u < 1.0) | (u >= camera.width - 1.0))
+    yc = _row(x, y, z, r1, near)
+    xc, zc = np.take(xc, near), np.take(zc, near)
+    u_b = (K[0, 0] * xc + K[0, 1] * yc) / zc + K[0, 2]
+    v_b = K[1, 1] * yc / zc + K[1, 2]
+    # ... then exactly the test of beyond_border_points.
+    v_lo, v_hi = rows
+    ok = (
+        ((u_b < 0) | (u_b >= camera.width))
+        & (v_b >= max(v_lo, 0.0))
+        & (v_b <= min(v_hi, camera.height))
+    )
+    uv = np.stack([u_b[ok], v_b[ok]], axis=1).astype(np.float64)
+    return uv, np.take(front, near[ok]).astype(np.int64)
 
 
 def camera_from_projection_matrix(P: np.ndarray, width: int, height: int):

@@ -5,11 +5,18 @@ Udacity-style baseline (one loop over the boxes, shrunk by 10 %, points enclosed
 one box, nearest point) for the ratio.
 
     .venv/bin/python scripts/bench_fusion.py [--kitti ../shared/data/kitti_object] [--runs 50]
+        [--stages]
+
+``--stages`` adds a table of the CPU time of each stage of the fusion (projection, ground,
+clustering, ...). Small matrix products cost ~3x more CPU with a 2-thread OpenBLAS than with
+one; prefix ``OPENBLAS_NUM_THREADS=1`` to time both codes single-threaded (the variable must
+be set before numpy is imported, so it is not an option of this script).
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import os
 import statistics
 import time
@@ -80,6 +87,9 @@ def main() -> None:
     parser.add_argument(
         "--model", default=None, help="also time detection + fusion with this detector ('default')"
     )
+    parser.add_argument(
+        "--stages", action="store_true", help="also a table of CPU ms per fusion stage"
+    )
     args = parser.parse_args()
     ds = KittiObject(args.kitti)
     if args.frames is None:
@@ -106,6 +116,80 @@ def main() -> None:
     )
     for frame in args.frames:
         print(bench_frame(ds, frame, args.runs, detector))
+    if args.stages:
+        print_stages(ds, args.frames, args.runs)
+
+
+# The stages of fuse_boxes, by the functions it calls (looked up in its module at call time;
+# names it does not use are skipped, so the table also times earlier versions of the module).
+STAGES = {
+    "project": ("project_with_beyond", "project_valid"),
+    "ground": ("fit_ground_plane", "ground_mask"),
+    "cluster": ("range_adaptive_clusters",),
+    "frusta": ("box_frustum",),
+    "assign": ("assign_clusters",),
+    "border": ("extend_past_border", "beyond_border_points"),
+    "shape": ("object_box",),
+    "sigma": ("object_sigmas",),
+}
+
+
+def print_stages(ds, frames, runs) -> None:
+    """Median CPU ms per frame of each stage of fuse_boxes (a call inside another timed call,
+    e.g. the clustering inside the border following, counts for the outer one); ``other`` is
+    the rest of fuse_boxes (box checks, transforms, candidates, diagnostics, flags)."""
+    import lidarcam.fusion.associate as associate
+
+    spent = collections.Counter()
+    depth = [0]
+
+    def timed_stage(stage, fn):
+        def wrapper(*args, **kwargs):
+            depth[0] += 1
+            start = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                depth[0] -= 1
+                if depth[0] == 0:
+                    spent[stage] += time.process_time() - start
+
+        return wrapper
+
+    originals = {}
+    for stage, names in STAGES.items():
+        for name in names:
+            if not hasattr(associate, name):
+                continue
+            originals[name] = getattr(associate, name)
+            setattr(associate, name, timed_stage(stage, originals[name]))
+    print(f"\nCPU ms per stage, median of {runs} runs")
+    print(f"{'frame':7s} {'total':>6s} " + " ".join(f"{s:>7s}" for s in [*STAGES, "other"]))
+    try:
+        for frame in frames:
+            points, calib, labels = ds.velodyne(frame), ds.calib(frame), ds.labels(frame)
+            boxes = label_boxes(labels)
+            height, width = ds.image(frame).shape[:2]
+            camera, _ = calib.camera(2, width, height)
+            call = (points, boxes, camera, calib.T_cam_velo(2), calib.T_cam0rect_velo)
+            fuse_boxes(*call)
+            per_run = []
+            for _ in range(runs):
+                spent.clear()
+                start = time.process_time()
+                fuse_boxes(*call)
+                total = time.process_time() - start
+                per_run.append((total, {s: spent[s] for s in STAGES}))
+            total = statistics.median(t for t, _ in per_run)
+            cells = {s: statistics.median(d[s] for _, d in per_run) for s in STAGES}
+            cells["other"] = statistics.median(t - sum(d.values()) for t, d in per_run)
+            print(
+                f"{frame:7s} {total * 1000:6.2f} "
+                + " ".join(f"{cells[s] * 1000:7.2f}" for s in [*STAGES, "other"])
+            )
+    finally:
+        for name, fn in originals.items():
+            setattr(associate, name, fn)
 
 
 def bench_frame(ds, frame, runs, detector) -> str:

@@ -136,6 +136,15 @@ def test_targets_on_the_shared_labelled_frames():
     ]
     assert np.median(cars) <= 0.35
     assert set(summary["sigma_calibration"]) >= {"all", "Car", "Pedestrian"}
+    assert summary["n_no_3d_truth"] == 0
+    # Per class (those with 5+ estimates): the distance sigma neither much too small nor too
+    # large, the centre's within 2 sigma for 90 %+ (Car's distance 2-sigma is 89 %: the
+    # 90 % target is not met for it, docs/benchmarks.md).
+    for name, t in summary["sigma_calibration"].items():
+        if t["n"] >= 5:
+            assert 0.60 <= t["distance_within_1_sigma"] <= 0.80, name
+            assert t["distance_within_2_sigma"] >= 0.85, name
+            assert t["center_within_2_sigma"] >= 0.90, name
 
 
 def test_bad_frame_is_listed_and_the_rest_runs(tmp_path):
@@ -148,6 +157,37 @@ def test_bad_frame_is_listed_and_the_rest_runs(tmp_path):
     assert [b["frame"] for b in bad] == ["000114"]
     assert "not a multiple of 16" in bad[0]["reason"]
     assert bench["summary"]["frames"] == ["000134"]
+
+
+def test_labels_without_3d_values_are_listed_not_scored(tmp_path):
+    """KITTI's "not set" 3-D values (location -1000, rotation_y -10, dimensions -1) on a
+    non-DontCare label: no 3-D truth, counted as such, the other labels scored as before."""
+    root = tmp_path / "training"
+    shutil.copytree(KITTI / "training", root)
+    path = root / "label_2" / "000134.txt"
+    lines = path.read_text().splitlines()
+    first = lines[0].split()
+    not_set = [first[0], "-1", "-1", "-10", *first[4:8], "-1", "-1", "-1"]
+    not_set += ["-1000", "-1000", "-1000", "-10"]
+    path.write_text("\n".join([" ".join(not_set), *lines[1:]]) + "\n")
+    before = run_kitti_bench(KITTI, frames=["000134"], progress=False)
+    from lidarcam.fusion.camera_range import kitti_camera_range_source
+
+    source = kitti_camera_range_source("mono")
+    after = run_kitti_bench(root, frames=["000134"], camera_range=source, progress=False)
+    row = after["rows"][0]
+    assert row["camera_distance_m"] is not None and row["camera_distance_error_m"] is None
+    assert row["has_3d_truth"] is False and row["evaluated"] is False
+    assert row["true_distance_m"] is None and row["distance_error_m"] is None
+    assert row["matched"] and row["distance_m"] is not None  # the box is still fused
+    assert after["summary"]["n_no_3d_truth"] == 1 and before["summary"]["n_no_3d_truth"] == 0
+    was_scored = int(before["rows"][0]["evaluated"])
+    assert after["summary"]["n_evaluated"] == before["summary"]["n_evaluated"] - was_scored
+    assert all(r["has_3d_truth"] for r in after["rows"][1:])
+    assert (
+        rows_to_csv(after["rows"]).splitlines()[1].split(",")[CSV_COLUMNS.index("true_distance_m")]
+        == ""
+    )
 
 
 def test_no_labelled_frame_is_an_error(tmp_path):

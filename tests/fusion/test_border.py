@@ -10,6 +10,7 @@ from lidarcam.fusion.border import (
     border_sides,
     extend_past_border,
 )
+from lidarcam.projection import project_with_beyond
 
 CAMERA = CameraModel.pinhole([[500, 0, 320], [0, 500, 240], [0, 0, 1]], 640, 480)
 
@@ -65,3 +66,16 @@ def test_extend_past_border_takes_the_same_object_only():
         extend_past_border(inside, beyond, uv, (50.0, 200, 100, 280), CAMERA, 4.0, cluster).size
         == 0
     )
+
+
+def test_the_projection_pass_finds_the_same_points_past_the_border(rng):
+    """fuse_boxes takes the points past the border from the projection's pass
+    (project_with_beyond): exactly the points and pixels of beyond_border_points."""
+    points = np.column_stack(
+        [rng.uniform(-20, 20, 4000), rng.uniform(-3, 3, 4000), rng.uniform(-5, 40, 4000)]
+    ).astype(np.float32)
+    for rows in ((0.0, 480.0), (120.0, 200.0), (-50.0, 90.0)):
+        expected_uv, expected_index = beyond_border_points(points, np.eye(4), CAMERA, 0.1, rows)
+        _, uv, index = project_with_beyond(points, np.eye(4), CAMERA, 0.1, rows)
+        assert expected_index.size > 0
+        assert np.array_equal(index, expected_index) and np.array_equal(uv, expected_uv)

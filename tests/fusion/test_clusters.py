@@ -46,3 +46,36 @@ def test_the_voxel_grows_with_range():
     along = np.array([[0.0, 0.0, 40.0], [0.0, 0.0, 40.5]])  # along the line of sight
     assert len(set(range_adaptive_clusters(along, 0.22).tolist())) == 1
     assert range_adaptive_clusters(np.zeros((0, 3)), 0.22).shape == (0,)
+
+
+def _scipy_reference(points, voxel_m):
+    """The sparse-graph clustering (scipy's connected components) the fast path replaced."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    cells = np.floor(points / voxel_m).astype(np.int64)
+    unique, inverse = np.unique(cells, axis=0, return_inverse=True)
+    index = {tuple(c): i for i, c in enumerate(unique.tolist())}
+    rows, cols = [], []
+    for i, c in enumerate(unique.tolist()):
+        for d in np.ndindex(3, 3, 3):
+            j = index.get((c[0] + d[0] - 1, c[1] + d[1] - 1, c[2] + d[2] - 1))
+            if j is not None:
+                rows.append(i)
+                cols.append(j)
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(unique),) * 2)
+    return connected_components(graph, directed=False)[1][inverse.ravel()]
+
+
+def test_labels_match_scipys_components_numbering_on_both_grids(rng, monkeypatch):
+    """Same labels (and numbering: by each cluster's first voxel in x, y, z order) as scipy's
+    connected components, with the dense lookup table and with the sparse search."""
+    import lidarcam.fusion.clusters as clusters
+
+    points = np.vstack(
+        [blob(rng, rng.uniform(-5, 5, 3), int(rng.integers(1, 60)), 0.3) for _ in range(12)]
+    )
+    expected = _scipy_reference(points, 0.3)
+    assert np.array_equal(voxel_clusters(points, 0.3), expected)
+    monkeypatch.setattr(clusters, "DENSE_CELLS", 0)  # force the sparse path
+    assert np.array_equal(voxel_clusters(points, 0.3), expected)

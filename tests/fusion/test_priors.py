@@ -11,6 +11,7 @@ from lidarcam.fusion.priors import (
     class_key,
     class_prior,
     find_prior,
+    max_extent_m,
 )
 
 BY_NAME = dict(CLASS_PRIORS)
@@ -48,3 +49,11 @@ def test_unknown_or_empty_labels_get_the_generic_prior():
     assert class_prior("giraffe") is DEFAULT_PRIOR
     assert class_prior("") is DEFAULT_PRIOR and class_prior(None) is DEFAULT_PRIOR
     assert class_prior("Pedestrian").height_m == pytest.approx(1.76)
+
+
+def test_class_prior_is_cached_and_takes_any_label():
+    assert class_prior("Car") is class_prior("Car") is BY_NAME["car"]
+    assert class_prior(["not", "hashable"]) is DEFAULT_PRIOR  # no cache, no error
+    assert class_prior(None) is DEFAULT_PRIOR
+    car = BY_NAME["car"]
+    assert max_extent_m(car) == pytest.approx(1.5 * (3.88**2 + 1.63**2) ** 0.5 + 0.5)

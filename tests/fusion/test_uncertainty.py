@@ -85,3 +85,40 @@ def test_reasons_name_the_largest_terms():
 def test_diagnostics_json_has_no_nan():
     assert CLEAN.to_json()["runner_up_gap_m"] is None
     assert np.isfinite(CLEAN.to_json()["range_m"])
+
+
+CYCLIST = class_prior("Cyclist")
+
+
+def test_a_rider_with_few_points_may_miss_its_wheels():
+    few = error_terms(_with(n_points=20), CYCLIST)["thin"]
+    many = error_terms(_with(n_points=200), CYCLIST)["thin"]
+    assert 0.1 < few < (CYCLIST.length_m - CYCLIST.width_m) / 2
+    assert many < 0.01
+    assert error_terms(_with(n_points=20), PERSON)["thin"] == 0.0  # no wheels
+    assert error_terms(_with(n_points=20), CAR)["thin"] == 0.0
+
+
+@pytest.mark.parametrize("score", [0.8, float("nan")])
+def test_a_detector_box_adds_its_placement(score):
+    exact = object_sigmas(CLEAN, CAR)
+    detected = object_sigmas(_with(box_score=score), CAR)
+    assert error_terms(CLEAN, CAR)["box"] == 0.0
+    assert detected[2]["box"] > 0.05 and detected[0] > exact[0] and detected[1] > exact[1]
+    # people's footprint is small: their detector box matters less than a car's
+    assert error_terms(_with(box_score=score), PERSON)["box"] < detected[2]["box"] / 2
+
+
+def test_the_detector_box_term_is_named_when_it_dominates():
+    sigma, _, terms = object_sigmas(_with(box_score=0.7), CAR)
+    (reason,) = sigma_reasons(terms, sigma, max_sigma_m=0.5 * sigma)
+    assert reason.startswith(REASONS["box"])
+
+
+def test_one_face_seen_leaves_the_centre_less_certain():
+    """The centre of a car seen by its rear face alone is that face plus half a typical
+    length; seen along its length, the points place it: same distance sigma, smaller centre."""
+    rear = object_sigmas(_with(range_spread_m=0.3), CAR)
+    along = object_sigmas(_with(range_spread_m=CAR.length_m), CAR)
+    assert rear[0] == pytest.approx(along[0])
+    assert rear[1] > along[1] + 0.2

@@ -9,7 +9,12 @@ import pytest
 from lidarcam.camera import CameraModel
 from lidarcam.errors import DataError
 from lidarcam.geometry import make_transform, rotation_from_rotvec, transform_points
-from lidarcam.projection import camera_from_projection_matrix, project_points, project_valid
+from lidarcam.projection import (
+    camera_from_projection_matrix,
+    project_points,
+    project_valid,
+    project_with_beyond,
+)
 
 # LiDAR x forward, y left, z up -> camera x right, y down, z forward.
 R_CAM_LIDAR = np.array([[0.0, -1, 0], [0, 0, -1], [1, 0, 0]])
@@ -97,3 +102,23 @@ def test_bad_transform_and_projection_matrix():
     P = np.array([[700.0, 0, 600, 0], [5.0, 700, 180, 0], [0, 0, 1, 0]])
     with pytest.raises(DataError, match="not upper triangular"):
         camera_from_projection_matrix(P, 10, 10)
+
+
+def test_project_with_beyond_adds_the_points_past_the_side_borders(rng):
+    T = make_transform(R_CAM_LIDAR, [0.1, -0.1, -0.2])
+    pts = lidar_points(rng).astype(np.float32)
+    skewed = CameraModel.pinhole([[800, 3, 640], [0, 800, 240], [0, 0, 1]], 1280, 480)
+    for camera in (PINHOLE, skewed):
+        proj, uv, index = project_with_beyond(pts, T, camera, 0.1, (100.0, 300.0))
+        plain = project_valid(pts, T, camera)
+        for name in ("uv", "depth", "index", "points_cam"):
+            assert np.array_equal(getattr(proj, name), getattr(plain, name))  # bit for bit
+        cam = transform_points(T, pts.astype(np.float64))
+        h = cam @ camera.K.T
+        u, v = h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
+        past = (cam[:, 2] > 0.1) & ((u < 0) | (u >= 1280)) & (v >= 100) & (v <= 300)
+        np.testing.assert_array_equal(index, np.flatnonzero(past))
+        np.testing.assert_allclose(uv, np.column_stack([u, v])[past], rtol=1e-5, atol=1e-3)
+    distorted = CameraModel.pinhole(PINHOLE.K, 1280, 480, [0.1, 0, 0, 0, 0])
+    _, uv, index = project_with_beyond(pts, T, distorted, 0.1, (0.0, 480.0))
+    assert uv.shape == (0, 2) and index.shape == (0,)

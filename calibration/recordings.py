@@ -4,9 +4,11 @@ Pass 1 streams the image and cloud topics: every image's board corners (the imag
 detector of this package, downscaled search, no full-resolution refinement: enough to see
 a 1 px motion) and every sweep's (ring x azimuth) range grid, compared with the previous
 sweep's. :func:`lidarcam.datasets.recordings.still.still_runs` finds the runs of images with
-the board still; a run is a capture when the LiDAR is stable through it and a sweep lies
+the board still; a run is a candidate when the LiDAR is stable through it and a sweep lies
 within the pairing tolerance of the run's middle image. Pass 2 decodes just those messages
-and writes a capture folder ``lidarcam calibrate`` reads::
+and the sweeps the LiDAR board check (:mod:`.recordings_board`) looks at; a candidate whose
+LiDAR board moved, or was not found, is dropped; the rest is a capture folder ``lidarcam
+calibrate`` reads::
 
     OUT/images/pose1.png  OUT/clouds/pose1.pcd  ...  OUT/camera.yaml  OUT/board.yaml
     OUT/extract_report.json   (each still period; each skipped image run with its reason)
@@ -97,22 +99,27 @@ def extract_calibration(
     still: StillSettings = StillSettings(),
     pairing: PairingSettings = PairingSettings(),
     progress: bool = False,
+    lidar_settings=None,
+    T_cam_lidar_guess: np.ndarray | None = None,
 ) -> dict:
     """Write one capture per still period of the recording at ``path`` into ``out``.
 
+    ``lidar_settings``: the LiDAR board detector's (``LidarBoardSettings``; None: its
+    defaults). ``T_cam_lidar_guess``: a starting extrinsic guiding the LiDAR board check;
+    None: the recording's ``/tf_static`` when it links the image's and the cloud's frames
+    (the report's ``starting_extrinsic``), else the check runs unguided.
     Returns the report (also ``out/extract_report.json``).
     Raises:
         DataError: missing topics (those there are listed), wrong types, no still period,
             a CameraInfo whose size disagrees with the images.
     """
-    from lidarcam.clouds import write_pcd
-    from lidarcam.io import write_image, write_json, write_yaml
+    from lidarcam.io import write_json, write_yaml
 
     board = Board.from_file(board_path)
     out = Path(out)
     with open_recording(path) as rec:
         check_topics(rec, topics)
-        camera, images, sweeps, problems = None, [], [], []
+        camera, images, sweeps, problems, frame_ids = None, [], [], [], {}
         prev_grid = None
         wanted = [t for t in (topics.image, topics.cloud, topics.camera_info) if t]
         for item in rec.messages(wanted, progress=progress, what="still periods"):
@@ -124,6 +131,8 @@ def extract_calibration(
                     _check_size(camera, image, rec, topics)
                     corners = still_corners(image, board)
                     images.append((item.stamp_ns, item.index, corners))
+                    if "camera" not in frame_ids and hasattr(item, "raw"):
+                        frame_ids["camera"] = str(item.message().header.frame_id)
                 else:
                     sweep = decode_sweep(rec, item)
                     grid = range_grid(
@@ -136,6 +145,7 @@ def extract_calibration(
                     )
                     prev_grid = grid
                     sweeps.append((sweep.stamp_ns, item.index, change))
+                    frame_ids.setdefault("lidar", sweep.frame_id)
             except CameraInfoMismatch:
                 raise
             except DataError as exc:
@@ -158,18 +168,13 @@ def extract_calibration(
                 + "; ".join(sorted({s["reason"] for s in report["skipped"]})[:3])
                 + ")"
             )
-        (out / "images").mkdir(parents=True, exist_ok=True)
-        (out / "clouds").mkdir(parents=True, exist_ok=True)
-        by_img = {c["image_index"]: c for c in captures}
-        by_cld = {c["sweep_index"]: c for c in captures}
-        for item in rec.messages([topics.image, topics.cloud], progress, "captures"):
-            if item.topic == topics.image and item.index in by_img:
-                c = by_img[item.index]
-                write_image(out / "images" / f"{c['id']}.png", decode_image(rec, item))
-            elif item.topic == topics.cloud and item.index in by_cld:
-                c = by_cld[item.index]
-                cloud = decode_sweep(rec, item).cloud
-                write_pcd(out / "clouds" / f"{c['id']}.pcd", cloud)
+        start = _starting_extrinsic(rec, frame_ids, T_cam_lidar_guess)
+        T_guess = None if start is None else np.asarray(start["T_cam_lidar"])
+        checks = _board_checks(captures, still, board, camera, lidar_settings, T_guess)
+        _write_candidates(rec, topics, out, captures, checks, still, progress)
+        _keep_still_boards(out, report, checks, still, rec.path)
+        if start is not None:
+            report["starting_extrinsic"] = start
         if camera is not None:
             write_yaml(out / "camera.yaml", camera.to_dict())
         if Path(board_path).resolve() != (out / "board.yaml").resolve():
@@ -184,6 +189,103 @@ def extract_calibration(
         )
     write_json(out / "extract_report.json", report)
     return report
+
+
+def _starting_extrinsic(rec, frame_ids, T_cam_lidar_guess) -> dict | None:
+    if T_cam_lidar_guess is not None:
+        from lidarcam.geometry import check_transform
+
+        T = check_transform(T_cam_lidar_guess, "T_cam_lidar_guess", tol=1e-4)
+        return {"T_cam_lidar": T.tolist(), "source": "given"}
+    from lidarcam.datasets.recordings import tf_static_extrinsic
+
+    T, source, note = tf_static_extrinsic(rec, frame_ids)
+    if note:
+        log.info("%s", note)
+    if T is None:
+        return None
+    log.info("starting extrinsic from %s", source)
+    return {"T_cam_lidar": T.tolist(), "source": source}
+
+
+def _board_checks(captures, still, board, camera, lidar_settings, T_guess) -> dict:
+    """One :class:`BoardCheck` per candidate (by position), {} without the LiDAR check."""
+    inside = [c.pop("_inside") for c in captures]
+    corners = [c.pop("_corners") for c in captures]
+    if not still.lidar_board:
+        return {}
+    from .lidar_settings import LidarBoardSettings
+    from .recordings_board import BoardCheck, lidar_board_guide
+
+    cfg = lidar_settings if lidar_settings is not None else LidarBoardSettings()
+    return {
+        n: BoardCheck.for_sweeps(
+            inside[n],
+            board=board,
+            settings=cfg,
+            T_cam_lidar=T_guess,
+            guide_centre_lidar=lidar_board_guide(corners[n], camera, board, T_guess),
+        )
+        for n in range(len(captures))
+    }
+
+
+def _write_candidates(rec, topics, out, captures, checks, still, progress) -> None:
+    """Pass 2: each candidate's image and sweep (as ``_<id>``), the board check's sweeps."""
+    from lidarcam.clouds import write_pcd
+    from lidarcam.io import write_image
+
+    (out / "images").mkdir(parents=True, exist_ok=True)
+    (out / "clouds").mkdir(parents=True, exist_ok=True)
+    by_img = {c["image_index"]: c for c in captures}
+    by_cld = {c["sweep_index"]: c for c in captures}
+    by_check = {i: n for n, chk in checks.items() for i in chk.sweeps}
+    for item in rec.messages([topics.image, topics.cloud], progress, "captures"):
+        if item.topic == topics.image and item.index in by_img:
+            c = by_img[item.index]
+            write_image(out / "images" / f"_{c['id']}.png", decode_image(rec, item))
+        elif item.topic == topics.cloud and (item.index in by_cld or item.index in by_check):
+            cloud = decode_sweep(rec, item).cloud
+            if item.index in by_cld:
+                write_pcd(out / "clouds" / f"_{by_cld[item.index]['id']}.pcd", cloud)
+            n = by_check.get(item.index)
+            if n is not None and checks[n].add(item.index, cloud):
+                checks[n].decide(still.max_board_angle_deg, still.max_board_offset_m)
+
+
+def _keep_still_boards(out, report, checks, still, source) -> None:
+    """Drop the candidates whose LiDAR board moved or was not found (their reason goes to
+    ``skipped``); the others are renamed ``pose1`` ... in time order."""
+    kept = []
+    for n, c in enumerate(report["captures"]):
+        chk = checks.get(n)
+        if chk is not None and chk.result is None:  # a sweep of the check never came
+            chk.decide(still.max_board_angle_deg, still.max_board_offset_m)
+        reason, info = (None, {}) if chk is None else chk.result
+        c.update(info)
+        img, cld = out / "images" / f"_{c['id']}.png", out / "clouds" / f"_{c['id']}.pcd"
+        if reason:
+            img.unlink(missing_ok=True)
+            cld.unlink(missing_ok=True)
+            report["skipped"].append(
+                {k: c[k] for k in ("start_s", "end_s", "images", "lidar_changed_fraction_max")}
+                | info
+                | {"reason": reason}
+            )
+            continue
+        c["id"] = f"pose{len(kept) + 1}"
+        if img.exists():
+            img.replace(out / "images" / f"{c['id']}.png")
+        if cld.exists():
+            cld.replace(out / "clouds" / f"{c['id']}.pcd")
+        kept.append(c)
+    report["captures"] = kept
+    report["skipped"].sort(key=lambda s: s["start_s"])
+    if not kept:
+        raise DataError(
+            f"{source}: no still period left after the LiDAR board check: "
+            + "; ".join(sorted({s["reason"] for s in report["skipped"]})[:3])
+        )
 
 
 def _check_size(camera, image, rec, topics) -> None:
@@ -250,6 +352,8 @@ def _select(rec, topics, images, sweeps, still, pairing, problems) -> dict:
                 "sweep_stamp_s": swp_st[k] * 1e-9,
                 "residual_s": resid,
                 "lidar_changed_fraction_max": worst,
+                "_inside": [sweeps[j][1] for j in inside],
+                "_corners": images[mid][2],
             }
         )
     # images outside the runs, grouped into consecutive stretches of one reason each
@@ -300,18 +404,47 @@ def _stretch(idx: list[int], kind: str, img_st, motion, still) -> dict:
 
 def calibrate_recording(path, topics: Topics, board_path, out, settings=None, workdir=None):
     """Extract the still captures into ``workdir`` (default ``out/captures``), then
-    :func:`~lidarcam.calibration.pipeline.calibrate` them; returns (result, extract report)."""
+    :func:`~lidarcam.calibration.pipeline.calibrate` them; returns (result, extract report).
+
+    A ``/tf_static`` linking the image's and the cloud's frames is the solve's starting
+    extrinsic (``initial_T_cam_lidar``) unless ``settings`` has one; the report's
+    ``starting_extrinsic`` then holds how far the result is from it
+    (``result_difference_m``, ``result_difference_deg``)."""
+    from dataclasses import replace
+
     from .pipeline import calibrate
     from .settings import CalibrationSettings
 
     out = Path(out)
+    settings = settings or CalibrationSettings()
     workdir = Path(workdir) if workdir else out / "captures"
-    report = extract_calibration(path, topics, workdir, board_path)
+    guess = settings.initial_T_cam_lidar
+    report = extract_calibration(
+        path, topics, workdir, board_path, lidar_settings=settings.lidar, T_cam_lidar_guess=guess
+    )
     camera = workdir / "camera.yaml"
     if not camera.is_file():
         raise DataError(f"{path}: no camera_info topic given: the camera model is needed")
-    settings = settings or CalibrationSettings()
+    start = report.get("starting_extrinsic")
+    if start is not None and guess is None:
+        settings = replace(settings, initial_T_cam_lidar=start["T_cam_lidar"])
     result = calibrate(
         workdir / "images", workdir / "clouds", camera, workdir / "board.yaml", out, settings
     )
+    if start is not None:
+        start.update(starting_extrinsic_difference(start["T_cam_lidar"], result.T_cam_lidar))
+        log.info(
+            "started from %s: the result is %.1f cm / %.2f deg from it",
+            start["source"],
+            start["result_difference_m"] * 100,
+            start["result_difference_deg"],
+        )
     return result, report
+
+
+def starting_extrinsic_difference(T_start, T_cam_lidar) -> dict:
+    """``{"result_difference_m", "result_difference_deg"}`` of a result from its start."""
+    from lidarcam.geometry import transform_difference
+
+    dt, dr = transform_difference(np.asarray(T_start, dtype=np.float64), T_cam_lidar)
+    return {"result_difference_m": dt, "result_difference_deg": dr}

@@ -62,6 +62,7 @@ _WHERE = {
     "check_topics": "extract",
     "extract_frames": "extract",
     "read_stamps": "extract",
+    "tf_static_extrinsic": "extract",
     "ENCODINGS": "images",
     "image_from_compressed": "images",
     "image_from_msg": "images",
@@ -106,6 +107,14 @@ _WHERE = {
     "range_grid": "still",
     "still_runs": "still",
     "RecordingWriter": "writers",
+    "OffsetFrame": "time_offset",
+    "SweepEdges": "time_offset",
+    "TimeOffsetEstimate": "time_offset",
+    "TimeOffsetSettings": "time_offset",
+    "depth_edges": "time_offset",
+    "edge_distance_map": "time_offset",
+    "estimate_offset": "time_offset",
+    "estimate_time_offset": "time_offset",
 }
 
 __all__ = sorted(_WHERE)

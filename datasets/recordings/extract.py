@@ -221,25 +221,28 @@ def extract_frames(
     return report
 
 
+def tf_static_extrinsic(rec, frame_ids: dict[str, str]) -> tuple[np.ndarray | None, str, str]:
+    """``(T_cam_lidar, source, note)`` from the recording's ``/tf_static`` chained between the
+    image's (``frame_ids["camera"]``) and the cloud's (``frame_ids["lidar"]``) frame ids;
+    ``(None, "", note)`` when it does not link them (``note`` empty: no ``/tf_static``)."""
+    from .messages import static_transforms, transform_between
+
+    if "/tf_static" not in rec.topics() or len(frame_ids) < 2:
+        return None, "", ""
+    try:
+        tfs = static_transforms(i.message() for i in rec.messages(["/tf_static"]))
+        T = transform_between(tfs, frame_ids["camera"], frame_ids["lidar"])
+    except DataError as exc:
+        return None, "", f"no starting extrinsic: {exc}"
+    return T, f"{rec.path}: /tf_static, {frame_ids['camera']} <- {frame_ids['lidar']}", ""
+
+
 def write_tf_static_extrinsic(rec, frame_ids: dict[str, str], path: Path) -> str:
     """Write ``T_cam_lidar`` from the recording's ``/tf_static`` (a starting extrinsic)
     when it links the image's and the cloud's frames; returns a note when it does not."""
     from lidarcam.io import write_yaml
 
-    from .messages import static_transforms, transform_between
-
-    if "/tf_static" not in rec.topics() or len(frame_ids) < 2:
-        return ""
-    try:
-        tfs = static_transforms(i.message() for i in rec.messages(["/tf_static"]))
-        T = transform_between(tfs, frame_ids["camera"], frame_ids["lidar"])
-    except DataError as exc:
-        return f"no starting extrinsic: {exc}"
-    write_yaml(
-        path,
-        {
-            "T_cam_lidar": T.tolist(),
-            "source": f"{rec.path}: /tf_static, {frame_ids['camera']} <- {frame_ids['lidar']}",
-        },
-    )
-    return ""
+    T, source, note = tf_static_extrinsic(rec, frame_ids)
+    if T is not None:
+        write_yaml(path, {"T_cam_lidar": T.tolist(), "source": source})
+    return note

@@ -6,6 +6,12 @@ each with its own stamp jitter and transport delay), then for ``move_s`` the boa
 the image is shifted sideways a little more each frame and, in the cloud, the board's
 points (``targets``: the board points of each pose, e.g. ACFR's ``poseN_target.pcd``; else
 the whole cloud) slide away. Messages are written in log-time order with rosbags' writers.
+
+For tests of the LiDAR side of the still test, ``lidar_drift_pose`` makes one pose's board
+move in the LiDAR only while its images stay still: through the hold its points turn about
+the vertical axis through their centroid (up to ``lidar_drift_deg`` at the hold's end) and
+move away along the ray to the centroid (up to ``lidar_drift_m``). A ``tf_static``
+``{(parent, child): T_parent_child}`` is written once at the start (ROS 2 storages only).
 """
 
 from __future__ import annotations
@@ -39,6 +45,9 @@ class HoldSettings:
     encoding: str = "bgr8"
     start_ns: int = 1_600_000_000_000_000_000
     seed: int = 0
+    lidar_drift_pose: int = -1
+    lidar_drift_deg: float = 0.0
+    lidar_drift_m: float = 0.0
 
     def __post_init__(self):
         if min(self.hold_s, self.camera_hz, self.lidar_hz, self.image_scale) <= 0:
@@ -65,6 +74,19 @@ def _board_mask(cloud: PointCloud, target: PointCloud | None) -> np.ndarray:
     return np.isfinite(d)
 
 
+def _drifted(xyz: np.ndarray, mask: np.ndarray, fraction: float, s: HoldSettings) -> np.ndarray:
+    """The board points (``mask``) turned and pushed back by ``fraction`` of the drift."""
+    from lidarcam.geometry import rotation_from_rpy
+
+    out = xyz.copy()
+    pts = out[mask]
+    c = pts.mean(axis=0)
+    R = rotation_from_rpy(0.0, 0.0, np.radians(s.lidar_drift_deg * fraction))
+    ray = c / max(float(np.linalg.norm(c)), 1e-9)
+    out[mask] = (pts - c) @ R.T + c + ray * (s.lidar_drift_m * fraction)
+    return out
+
+
 def write_hold_recording(
     out: str | os.PathLike,
     images: list[Path],
@@ -74,6 +96,7 @@ def write_hold_recording(
     settings: HoldSettings = HoldSettings(),
     storage: str = "",
     topics: tuple[str, str, str] = ("/camera/image", "/velodyne_points", "/camera/camera_info"),
+    tf_static: dict[tuple[str, str], np.ndarray] | None = None,
 ) -> dict:
     """Write the recording; returns {"poses": [(hold start s, hold end s)], ...} truth."""
     import cv2
@@ -120,6 +143,8 @@ def write_hold_recording(
     }
     cam_topic, cloud_topic, info_topic = topics
     with RecordingWriter(out, storage=storage) as w:
+        if tf_static:
+            w.tf_static(settings.start_ns, tf_static)
         for log, kind, stamp, pose, moving in events:
             img, cloud, mask = load(pose)
             if kind == "image":
@@ -135,6 +160,10 @@ def write_hold_recording(
                 if moving >= 0:
                     xyz = cloud.xyz.copy()
                     xyz[mask, 1] += settings.board_shift_m_per_s * (moving + 0.1)
+                    cloud = PointCloud(xyz, cloud.fields, cloud.source)
+                elif pose == settings.lidar_drift_pose:
+                    into = (stamp - settings.start_ns) * 1e-9 - pose * period
+                    xyz = _drifted(cloud.xyz, mask, min(1.0, into / settings.hold_s), settings)
                     cloud = PointCloud(xyz, cloud.fields, cloud.source)
                 w.cloud(cloud_topic, stamp, cloud, log_ns=log)
     return truth

@@ -25,6 +25,17 @@ class StillSettings:
     max_lidar_changed_fraction: largest fraction of the grid cells seen in both sweeps
         that may change between consecutive sweeps of a still period.
     azimuth_bins: range-grid columns (one row per ring, or per 1 deg of elevation).
+    lidar_board: also detect the board in the LiDAR (first and last sweep of the period,
+        the middle one when either fails) and require its plane to be stable
+        (``lidarcam.calibration.recordings_board``).
+    max_board_angle_deg, max_board_offset_m: largest change of the LiDAR board's normal
+        (deg) and of its plane (distance of one board centre from the other's plane, m)
+        within a still period. A plane fitted to a few hundred board points with ~1-2 cm
+        range noise is known to ~0.1-0.3 deg and ~1-2 mm, so these are far above the fit's
+        noise, yet a board turned 1 deg moves its edges (0.3-0.5 m from the centre) by
+        ~0.5-1 cm and a 2 cm shift is the calibration's point sigma (point_sigma_m): more
+        would bias the extrinsic. Motions below the range grid's ``lidar_change_m`` (5 cm)
+        are caught here.
     """
 
     max_corner_motion_px: float = 1.0
@@ -33,8 +44,16 @@ class StillSettings:
     lidar_change_m: float = 0.05
     max_lidar_changed_fraction: float = 0.002
     azimuth_bins: int = 1800
+    lidar_board: bool = True
+    max_board_angle_deg: float = 1.0
+    max_board_offset_m: float = 0.02
 
     def __post_init__(self):
+        if self.max_board_angle_deg <= 0 or self.max_board_offset_m <= 0:
+            raise ConfigError(
+                "StillSettings: max_board_angle_deg and max_board_offset_m must be > 0 (got "
+                f"{self.max_board_angle_deg}, {self.max_board_offset_m})"
+            )
         if self.max_corner_motion_px <= 0 or self.min_frames < 1 or self.azimuth_bins < 8:
             raise ConfigError(
                 "StillSettings: max_corner_motion_px must be > 0, min_frames >= 1, "

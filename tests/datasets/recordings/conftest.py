@@ -13,6 +13,7 @@ from lidarcam.camera import CameraModel
 from lidarcam.clouds import PointCloud
 from lidarcam.datasets.recordings import RecordingWriter
 from lidarcam.datasets.recordings.from_captures import HoldSettings, scaled_camera
+from lidarcam.geometry import make_transform, rotation_from_rpy
 from lidarcam.io import read_image, write_image, write_yaml
 
 T0 = 1_700_000_000_000_000_000
@@ -25,6 +26,13 @@ BOARD = {
     "pattern_offset_m": [0.002, 0.0],
 }
 ACFR_HOLD = HoldSettings(hold_s=0.8, move_s=0.3, seed=3)
+# a starting extrinsic for the ACFR bags' /tf_static (camera <- lidar): the 40-capture ACFR
+# calibration (scripts/calibrate_acfr.py, rounded) moved by ~2.4 cm and ~1 deg
+_R = np.array([[0.0722, -0.9971, 0.0233], [-0.1374, -0.0331, -0.9900], [0.9879, 0.0683, -0.1394]])
+_U, _, _VT = np.linalg.svd(_R)
+ACFR_TF_START = make_transform(rotation_from_rpy(0.01, -0.01, 0.01), [0.02, 0.01, -0.01]) @ (
+    make_transform(_U @ _VT, [0.014, -0.142, -0.104])
+)
 
 
 def sweep(rng, n=200, **extra) -> PointCloud:
@@ -96,7 +104,10 @@ def acfr_half(tmp_path_factory) -> Path:
     return root
 
 
-def acfr_recording(folder: Path, out: Path, storage: str = "") -> dict:
+def acfr_recording(
+    folder: Path, out: Path, storage: str = "", hold: HoldSettings = ACFR_HOLD, **kw
+) -> dict:
+    """The ACFR poses as a hold recording (``hold``; ``kw``: write_hold_recording's)."""
     from lidarcam.datasets.recordings.from_captures import write_hold_recording
 
     names = [f"pose{i}" for i in ACFR_POSES]
@@ -106,8 +117,9 @@ def acfr_recording(folder: Path, out: Path, storage: str = "") -> dict:
         [folder / "clouds" / f"{n}.pcd" for n in names],
         CameraModel.from_file(folder / "camera.yaml"),
         [folder / "targets" / f"{n}.pcd" for n in names],
-        ACFR_HOLD,
+        hold,
         storage=storage,
+        **kw,
     )
 
 
@@ -120,6 +132,12 @@ def make_acfr_recording():
 def acfr_bags(acfr_half, tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("acfr_bags")
     bags = {"ros1": root / "acfr.bag", "mcap": root / "acfr_mcap"}
-    for storage, path in bags.items():
-        acfr_recording(acfr_half, path, storage)
+    acfr_recording(acfr_half, bags["ros1"], "ros1")  # ROS 1: no tf2_msgs type, no /tf_static
+    acfr_recording(acfr_half, bags["mcap"], "mcap", tf_static={("camera", "lidar"): ACFR_TF_START})
     return bags
+
+
+@pytest.fixture(scope="session")
+def acfr_tf_start() -> np.ndarray:
+    """The ``T_cam_lidar`` of the ACFR mcap bag's /tf_static."""
+    return ACFR_TF_START

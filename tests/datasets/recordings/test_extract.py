@@ -116,10 +116,11 @@ def test_calibration_mode_finds_every_still_pose(acfr_bags, acfr_half, tmp_path,
     assert (tmp_path / "c" / "camera.yaml").is_file() and (tmp_path / "c" / "board.yaml").is_file()
 
 
-def test_calibrate_bag_in_one_step(acfr_bags, acfr_half, tmp_path):
+def test_calibrate_bag_in_one_step(acfr_bags, acfr_half, acfr_tf_start, tmp_path, capsys):
     """`calibrate --bag`: the still captures extracted (the same pixels and points as the
-    folder's, see above), then calibrated; the full-size 40-pose comparison with the folder
-    run is scripts/bench_recordings.py --acfr."""
+    folder's, see above), then calibrated from the bag's /tf_static as the starting
+    extrinsic; the full-size 40-pose comparison with the folder run is
+    scripts/bench_recordings.py --acfr."""
     from lidarcam.io import read_json
 
     common = [
@@ -155,7 +156,18 @@ def test_calibrate_bag_in_one_step(acfr_bags, acfr_half, tmp_path):
     rep = read_json(tmp_path / "bag" / "report.json")
     assert rep["n_used"] == 4
     assert rep["mean"]["reprojection_error_px"] < 3.0
-    assert len(read_json(tmp_path / "bag" / "extract_report.json")["captures"]) == 4
+    ext = read_json(tmp_path / "bag" / "extract_report.json")
+    assert len(ext["captures"]) == 4
+    # /tf_static: the solve's start, and how far the result is from it (the start is ~2.4 cm
+    # and ~1 deg off the 40-capture result)
+    start = ext["starting_extrinsic"]
+    assert start["source"].endswith("/tf_static, camera <- lidar")
+    np.testing.assert_allclose(start["T_cam_lidar"], acfr_tf_start, atol=1e-9)
+    assert 0.005 < start["result_difference_m"] < 0.15
+    assert 0.1 < start["result_difference_deg"] < 5.0
+    out = capsys.readouterr().out
+    assert "started from" in out and "/tf_static, camera <- lidar" in out
+    assert all(c["lidar_board_sweeps"] == 2 for c in ext["captures"])  # guided by the start
 
 
 def test_fuse_bag_in_one_step(small_bags, tmp_path, capsys):

@@ -12,6 +12,13 @@ For one capture and an extrinsic ``T_cam_lidar``:
 
 The LiDAR's corner order is only geometric, so corners are matched to the camera's by the
 cyclic order (either direction) that brings them closest.
+
+A board whose rings leave an in-plane direction free (``LidarBoard.free_directions_lidar``:
+the vertical of an upright board crossed only by level rings) has its LiDAR corners there
+from the board's known size, not from data: the LiDAR rectangle is first slid along those
+directions onto the camera's (translation and reprojection errors then measure only what
+the capture determines), so a capture is never found inconsistent along a direction it
+does not determine.
 """
 
 from __future__ import annotations
@@ -56,6 +63,7 @@ def capture_error(
     """The MATLAB errors of one capture under ``T_cam_lidar`` (4, 4)."""
     corners_l_cam = transform_points(T_cam_lidar, lidar.corners_lidar)
     corners_l_cam = match_corners(corners_l_cam, image.corners_cam)
+    corners_l_cam = _slide_free(corners_l_cam, image.corners_cam, T_cam_lidar, lidar)
     translation = float(np.linalg.norm(corners_l_cam.mean(0) - image.corners_cam.mean(0)))
     n_l = T_cam_lidar[:3, :3] @ lidar.normal_lidar
     cos = float(np.clip(n_l @ image.normal_cam, -1.0, 1.0))
@@ -67,6 +75,17 @@ def capture_error(
     pts_cam = transform_points(T_cam_lidar, lidar.points) if len(lidar.points) else corners_l_cam
     plane = pts_cam @ image.normal_cam - image.plane_offset_m
     return CaptureError(translation, rotation, reproj, float(np.sqrt(np.mean(plane**2))))
+
+
+def _slide_free(corners_l_cam, corners_cam, T_cam_lidar, lidar: LidarBoard) -> np.ndarray:
+    """The LiDAR corners (4, 3) moved along the board's free in-plane directions (camera
+    frame) so that their centroid matches the camera corners' along them."""
+    free = np.asarray(lidar.free_directions_lidar, dtype=np.float64).reshape(-1, 3)
+    if free.shape[0] == 0:
+        return corners_l_cam
+    basis = np.linalg.qr(T_cam_lidar[:3, :3] @ free.T)[0]  # (3, k) orthonormal
+    gap = corners_cam.mean(axis=0) - corners_l_cam.mean(axis=0)
+    return corners_l_cam + basis @ (basis.T @ gap)
 
 
 def capture_errors(

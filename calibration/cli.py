@@ -41,7 +41,7 @@ def add_calibrate(subparsers) -> None:
 
     add_recording_options(p, required=False)
     p.add_argument("--images", help="image directory, glob or file")
-    p.add_argument("--clouds", help="cloud directory or glob (e.g. 'pcd/*_full.pcd')")
+    p.add_argument("--clouds", help="cloud directory or quoted glob (e.g. 'pcd/*_full.pcd')")
     p.add_argument("--camera", type=Path, help="camera.yaml (ROS camera_info or OpenCV YAML)")
     p.add_argument("--board", type=Path, help="board.yaml")
     p.add_argument("--out", type=Path, required=True, help="output directory")
@@ -88,7 +88,7 @@ def add_calibrate(subparsers) -> None:
         choices=("auto", "on", "off"),
         default="auto",
         help="estimate one range correction per LiDAR ring with the extrinsic (needs a 'ring' "
-        "field in the clouds); auto: with >= 10 captures",
+        "field in the clouds); auto: when a held-out test on >= 6 captures says they help",
     )
     p.add_argument(
         "--no-joint",
@@ -96,6 +96,34 @@ def add_calibrate(subparsers) -> None:
         help="skip the joint refinement of the board poses with the extrinsic "
         "(faster; the image's PnP planes are then taken as exact)",
     )
+    p.add_argument(
+        "--plan",
+        type=int,
+        default=0,
+        metavar="K",
+        help="also propose the K next board poses (OUT/next_poses.json, OUT/next_poses.png; "
+        "as `lidarcam plan`)",
+    )
+    from .settings import CalibrationSettings
+
+    defaults = CalibrationSettings.__dataclass_fields__
+    p.add_argument(
+        "--target-translation-m",
+        type=float,
+        default=defaults["target_translation_m"].default,
+        metavar="M",
+        help="the verdict's target: predicted 1-sigma of every translation axis (m)",
+    )
+    p.add_argument(
+        "--target-rotation-deg",
+        type=float,
+        default=defaults["target_rotation_deg"].default,
+        metavar="DEG",
+        help="the verdict's target: predicted 1-sigma of every rotation axis (deg)",
+    )
+    from .plan_cli import add_plan_options
+
+    add_plan_options(p, n_default=None)
     p.set_defaults(func=run_calibrate)
 
 
@@ -136,6 +164,10 @@ def run_calibrate(args) -> int:
     unknown = exports - {"kitti", "ros"}
     if unknown:
         raise ConfigError(f"--export: unknown {sorted(unknown)}, expected kitti and/or ros")
+    if args.plan:  # bad planning limits fail before any work
+        from .plan_cli import plan_settings
+
+        plan_settings(args, args.plan)
     from .exports import check_frame_id
 
     check_frame_id(args.parent_frame, "--parent-frame")
@@ -150,6 +182,8 @@ def run_calibrate(args) -> int:
         export_ros="ros" in exports,
         ring_corrections=args.ring_corrections,
         jobs=args.jobs,
+        target_translation_m=args.target_translation_m,
+        target_rotation_deg=args.target_rotation_deg,
     )
     solver = replace(
         settings.solver,
@@ -157,7 +191,9 @@ def run_calibrate(args) -> int:
         min_captures=args.min_captures,
         joint=not args.no_joint,
     )
-    settings = replace(settings, solver=solver)
+    settings = replace(
+        settings, solver=solver, initial_T_cam_lidar=getattr(args, "initial_T_cam_lidar", None)
+    )
     if args.beam_divergence:
         from .lidar_board import LidarBoardSettings
 
@@ -166,11 +202,19 @@ def run_calibrate(args) -> int:
     with output_folder(args.out) as tmp:  # OUT whole or not at all; the old one -> OUT.prev
         result = calibrate(images, clouds, camera, board, tmp, settings)
         outputs = list(result.outputs)
+        plan = _plan(args, result, camera, board, tmp, outputs) if args.plan else None
         extract_report = getattr(args, "extract_report", None)
+        start = (extract_report or {}).get("starting_extrinsic")
+        if start is not None:  # calibrate --bag with a /tf_static: how far the result is
+            from .recordings import starting_extrinsic_difference
+
+            start.update(starting_extrinsic_difference(start["T_cam_lidar"], result.T_cam_lidar))
         if extract_report is not None:  # calibrate --bag
             from lidarcam.io import write_json
 
             outputs.append(write_json(tmp / "extract_report.json", extract_report))
+    import numpy as np
+
     rep = result.report
     mean = rep.mean
 
@@ -195,6 +239,15 @@ def run_calibrate(args) -> int:
         + "] deg, "
         "translation [" + ", ".join(f"{v * 100:.2f}" for v in std["translation_m"]) + "] cm"
     )
+    if rep.covariance_jackknife is not None:
+        jack = np.sqrt(np.clip(np.diag(rep.covariance_jackknife), 0, None))
+        print(
+            "  cross-check, jackknife over the leave-one-out fits: rotation ["
+            + ", ".join(f"{np.degrees(v):.3f}" for v in jack[:3])
+            + "] deg, translation ["
+            + ", ".join(f"{v * 100:.2f}" for v in jack[3:])
+            + "] cm"
+        )
     rings = rep.lidar_ring_corrections
     if rings:
         print(
@@ -204,8 +257,19 @@ def run_calibrate(args) -> int:
             )
             + " mm"
         )
+    if start is not None:
+        print(
+            f"started from {start['source']}: the result is "
+            f"{start['result_difference_m'] * 100:.1f} cm / "
+            f"{start['result_difference_deg']:.2f} deg from it"
+        )
     for w in rep.warnings:
         print(f"warning: {w}")
+    if plan is not None:
+        from .plan import plan_lines
+
+        for line in plan_lines(plan):
+            print(line)
     names = []
     for p in outputs:
         try:
@@ -213,7 +277,28 @@ def run_calibrate(args) -> int:
         except ValueError:
             names.append(str(p))
     print(f"wrote {len(names)} files in {args.out}: {', '.join(names)}")
+    if rep.verdict_line:  # the last line: is it good enough, and if not what is missing
+        print(rep.verdict_line)
     return 0
+
+
+def _plan(args, result, camera, board, tmp, outputs):
+    """``calibrate --plan K``: the next poses after this calibration, into its OUT."""
+    from lidarcam.board import Board
+    from lidarcam.camera import CameraModel
+
+    from .plan import plan_from_result
+    from .plan_cli import plan_settings
+    from .plan_figures import write_plan
+
+    settings = plan_settings(args, args.plan)
+    camera = camera if isinstance(camera, CameraModel) else CameraModel.from_file(camera)
+    board = board if isinstance(board, Board) else Board.from_file(board)
+    plan, feats, image = plan_from_result(result, camera, board, settings)
+    outputs += write_plan(
+        tmp, plan, feats, result.T_cam_lidar, camera, board, image, not args.no_figures
+    )
+    return plan
 
 
 def _run_calibrate_bag(args) -> int:
@@ -242,4 +327,6 @@ def _run_calibrate_bag(args) -> int:
         args.images, args.clouds = str(Path(tmp) / "images"), str(Path(tmp) / "clouds")
         args.camera, args.board = Path(camera), Path(tmp) / "board.yaml"
         args.extract_report = rep  # written into the output folder with the results
+        if rep.get("starting_extrinsic"):  # /tf_static: the solve's starting extrinsic
+            args.initial_T_cam_lidar = rep["starting_extrinsic"]["T_cam_lidar"]
         return run_calibrate(args)

@@ -102,6 +102,7 @@ class ExtrinsicResult:
     loo_transforms: Callable[[], list[np.ndarray]] | None = None
     ring_corrections_m: dict[int, float] | None = None  # set by the pipeline's ring stage
     ring_std_m: dict[int, float] | None = None
+    ring_stage: dict | None = None  # why the ring stage ran or not (its held-out test)
 
     @property
     def std_rad_m(self) -> np.ndarray:
@@ -327,8 +328,12 @@ def solve_extrinsic(
     camera: CameraModel,
     board: Board,
     settings: SolverSettings | None = None,
+    T_init: np.ndarray | None = None,
 ) -> ExtrinsicResult:
     """Initial estimate, robust refinement, automatic rejection of inconsistent captures.
+
+    ``T_init``: an optional (4, 4) starting ``T_cam_lidar`` used in place of
+    :func:`initial_estimate` (e.g. a recording's ``/tf_static``).
 
     Rejection: after each fit, every capture's MATLAB errors and point-to-plane RMS are
     compared with the others'; the worst one beyond median + k * 1.4826 * MAD (and beyond the
@@ -345,7 +350,10 @@ def solve_extrinsic(
             f"needs >= {s.min_captures} usable captures, got {n}"
             + (f" ({', '.join(c.id for c in captures)})" if captures else "")
         )
-    T_init = initial_estimate(captures)
+    if T_init is None:
+        T_init = initial_estimate(captures)
+    else:
+        T_init = check_transform(T_init, "T_init", tol=1e-4)
     active = list(range(n))
     rejected: dict[int, str] = {}
     warnings: list[str] = []

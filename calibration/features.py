@@ -60,6 +60,20 @@ class LidarBoard:
         n_rings: number of scan lines (rings) that cross the board.
         fit_rms_m: RMS point-to-plane distance of ``points``.
         size_m: (width, height) of the fitted rectangle (metres), for the board-size check.
+        indices: (K,) indices of ``points`` into the cloud.
+        corners_determined: (4,) bool per corner of ``corners_lidar``: both edges meeting
+            there are crossed by rings (their end points lie on them). A corner of an edge no
+            ring reached (the top and bottom corners of an upright board whose rings run
+            parallel to its top and bottom edges) is placed by the board's known size only;
+            the solvers leave it out.
+        free_directions_lidar: (k, 3) unit in-plane directions (k = 0, 1 or 2) along which
+            the data do not place the board at all (neither of the two edges across it is
+            crossed by rings: the vertical of an upright board); the consistency check
+            ignores a capture's error along them.
+        free_sigma_m: std (m) of the board centre along ``free_directions_lidar``: there it
+            is the middle of the outermost rings, off by up to a ring spacing s (std
+            s / sqrt(24) when the edges fall anywhere between rings); the solvers weight the
+            corners' components along those directions by it.
     """
 
     points: np.ndarray
@@ -71,10 +85,19 @@ class LidarBoard:
     fit_rms_m: float
     size_m: tuple[float, float] = (float("nan"), float("nan"))
     indices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    corners_determined: np.ndarray = field(default_factory=lambda: np.ones(4, bool))
+    free_directions_lidar: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    free_sigma_m: float = float("nan")
 
     @property
     def plane_offset_m(self) -> float:
         return float(self.normal_lidar @ self.center_lidar)
+
+    @property
+    def extent_determined(self) -> bool:
+        """True when the rings place the board along both of its in-plane axes (False for
+        an upright board crossed only by level rings: its vertical position is not known)."""
+        return np.asarray(self.free_directions_lidar).reshape(-1, 3).shape[0] == 0
 
 
 @dataclass

@@ -1,5 +1,6 @@
 """Figures of a calibration run: per-capture error bars, LiDAR-on-image overlays, board
-coverage, per-ring range corrections (matplotlib and OpenCV are imported when drawing)."""
+coverage (:mod:`.coverage`), per-ring range corrections (matplotlib and OpenCV are
+imported when drawing)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import numpy as np
 from lidarcam.geometry import transform_points
 from lidarcam.io import save_figure, write_image
 
+from .coverage import plot_coverage, ring_elevations_deg
 from .report import ERROR_KEYS, CaptureRow
 
 
@@ -112,42 +114,6 @@ def write_overlay(path: str | os.PathLike, image: np.ndarray) -> Path:
     return write_image(path, image)
 
 
-def plot_coverage(boards: Sequence[tuple[str, np.ndarray, bool]], path: str | os.PathLike) -> Path:
-    """Where the boards were: 3-D view and top view (camera frame: x right, z forward).
-
-    Args:
-        boards: (id, corners_cam (4, 3), used) per capture with an image board.
-    """
-    from lidarcam.figures import pyplot
-
-    plt = pyplot()
-    fig = plt.figure(figsize=(13, 6))
-    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
-    ax2 = fig.add_subplot(1, 2, 2)
-    for cid, corners, used in boards:
-        c = np.vstack([corners, corners[:1]])
-        colour = "tab:blue" if used else "0.6"
-        # 3-D plot with z forward shown as depth, -y up
-        ax3.plot(c[:, 0], c[:, 2], -c[:, 1], color=colour, lw=1)
-        ax2.plot(c[:, 0], c[:, 2], color=colour, lw=1.5)
-        m = corners.mean(0)
-        ax2.text(m[0], m[2], cid.replace("pose", ""), fontsize=6, color=colour)
-    ax3.scatter([0], [0], [0], color="k", marker="^")
-    ax3.set_xlabel("x right (m)")
-    ax3.set_ylabel("z forward (m)")
-    ax3.set_zlabel("up (m)")
-    ax3.set_title("boards (camera frame)")
-    ax2.scatter([0], [0], color="k", marker="^", label="camera")
-    ax2.set_xlabel("x right (m)")
-    ax2.set_ylabel("z forward (m)")
-    ax2.set_aspect("equal", adjustable="datalim")
-    ax2.grid(alpha=0.3)
-    ax2.set_title("top view (grey: not used)")
-    ax2.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
 def plot_ring_corrections(doc: dict, path: str | os.PathLike) -> Path:
     """The LiDAR's per-ring range corrections with their 1-sigma bars
     (:func:`.report.ring_corrections_document` mapping)."""
@@ -173,9 +139,15 @@ def plot_ring_corrections(doc: dict, path: str | os.PathLike) -> Path:
 
 
 def write_figures(
-    folder: Path, rows: Sequence[CaptureRow], outcomes, ring_corrections: dict | None
+    folder: Path,
+    rows: Sequence[CaptureRow],
+    outcomes,
+    ring_corrections: dict | None,
+    camera=None,
+    T_cam_lidar: np.ndarray | None = None,
 ) -> list[Path]:
-    """``errors.png``, ``coverage.png`` (when any capture has features) and
+    """``errors.png``, ``coverage.png`` (when any capture has features; with ``camera`` and
+    ``T_cam_lidar``, both fields of view, :func:`.coverage.plot_coverage`) and
     ``ring_corrections.png`` (when estimated) in ``folder``; ``outcomes`` aligned with
     ``rows``. Returns the paths written."""
     paths = [plot_errors(rows, folder / "errors.png")]
@@ -185,7 +157,11 @@ def write_figures(
         if o.features is not None
     ]
     if boards:
-        paths.append(plot_coverage(boards, folder / "coverage.png"))
+        cloud = next((o.cloud for o in outcomes if o.cloud is not None and len(o.cloud)), None)
+        elevations = ring_elevations_deg(cloud) if cloud is not None else None
+        paths.append(
+            plot_coverage(boards, folder / "coverage.png", camera, T_cam_lidar, elevations)
+        )
     if ring_corrections:
         paths.append(plot_ring_corrections(ring_corrections, folder / "ring_corrections.png"))
     return paths

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from lidarcam.board import Board
+from lidarcam.board import SQUARES_COUNTED_HINT, Board
 from lidarcam.calibration.features import CaptureRejected, ImageBoard
 from lidarcam.camera import CameraModel
 from lidarcam.errors import DataError
@@ -288,12 +288,19 @@ def find_board_corners(
 def _not_found_reason(gray: np.ndarray, board: Board, settings: ImageBoardSettings) -> str:
     nx, ny = board.inner_corners
     sub = settings.partial_pattern
+    h, w = gray.shape
+    small = gray
+    if settings.detect_max_side_px and max(h, w) > settings.detect_max_side_px:
+        f = settings.detect_max_side_px / max(h, w)
+        small = cv2.resize(gray, None, fx=f, fy=f, interpolation=cv2.INTER_AREA)
+    if min(nx, ny) > 2:  # inner_corners counted the squares? (nx-1, ny-1) is then visible
+        fewer = [(nx - 1, ny - 1)] + ([(ny - 1, nx - 1)] if nx != ny else [])
+        if any(_find_sb(small, size, int(settings.sb_flags)) is not None for size in fewer):
+            return (
+                f"board.yaml says {nx}x{ny} inner corners; the image shows {nx - 1}x{ny - 1}: "
+                f"{SQUARES_COUNTED_HINT} (or the board is cut by the image border)"
+            )
     if sub is not None and (sub[0] < nx or sub[1] < ny):
-        h, w = gray.shape
-        small = gray
-        if settings.detect_max_side_px and max(h, w) > settings.detect_max_side_px:
-            f = settings.detect_max_side_px / max(h, w)
-            small = cv2.resize(gray, None, fx=f, fy=f, interpolation=cv2.INTER_AREA)
         size = (min(sub[0], nx), min(sub[1], ny))
         if _find_sb(small, size, int(settings.sb_flags)) is not None:
             return (

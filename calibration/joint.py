@@ -25,9 +25,10 @@ from lidarcam.errors import ConfigError
 from lidarcam.geometry import check_transform, make_transform
 
 from .features import CaptureFeatures
-from .residuals import build_problem, loss_weights, pose_from_params, subsample
+from .residuals import build_problem, capture_sigmas, loss_weights, pose_from_params, subsample
 from .robust_lm import robust_lm
 from .settings import SolverSettings
+from .so3 import left_jacobian as _left_jacobian
 from .uncertainty import marginal_leave_one_out_transforms
 
 
@@ -49,6 +50,8 @@ class _Joint:
     ccap: np.ndarray
     half: np.ndarray
     centre: np.ndarray
+    # (C, 3, 3) board-frame weight of each corner residual (None: I), residuals.build_problem
+    corner_W: np.ndarray | None = None
     # per-ring range corrections (optional): ring column of every point / edge point (-1:
     # none), unit rays, and per capture the share of its points on each ring (corners move
     # with the capture's mean correction)
@@ -113,10 +116,13 @@ def _joint_rings(J: _Joint, captures, rings, s: SolverSettings, prior_m: float) 
 def _joint_build(captures, T0, board: Board, s: SolverSettings) -> _Joint:
     prob = build_problem(captures, T0, board, None, replace(s, use_pixels=False))
     outer = board.outer_corner_points()
-    # build_problem matched the LiDAR corners to corners_cam, which follow outer_corner_points
-    corners_b = [outer for _ in np.unique(prob.capture_of["corner"])]
+    # build_problem matched (and kept) LiDAR corners to corners_cam: outer[prob.corner_index]
+    corners_b = [outer[prob.corner_index]] if prob.corner_index.size else []
     n = len(captures)
     edge_cap = prob.capture_of["edge"]
+    # the corner weights in each board's frame (PnP pose): W_board = R_bc W_cam R_cb
+    R_cb = np.stack([c.image.T_cam_board[:3, :3] for c in captures])[prob.capture_of["corner"]]
+    corner_W = np.einsum("cji,cjk,ckl->cil", R_cb, prob.corner_W, R_cb) if n else None
     return (
         _Joint(
             T0=T0,
@@ -133,6 +139,7 @@ def _joint_build(captures, T0, board: Board, s: SolverSettings) -> _Joint:
             ccap=prob.capture_of["corner"] if s.use_corners else np.zeros(0, int),
             half=prob.half,
             centre=prob.centre,
+            corner_W=corner_W if s.use_corners else None,
         )
         if n
         else None
@@ -189,7 +196,9 @@ def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
     if edge.shape[0]:
         out["edge"] = box_sdf(to_board(edge, J.ecap)[:, :2] - J.centre, J.half)
     if corners_l.shape[0]:
-        out["corner"] = (to_board(corners_l, J.ccap) - J.corners_b).ravel()
+        d = to_board(corners_l, J.ccap) - J.corners_b
+        W = J.corner_W
+        out["corner"] = (d if W is None else np.einsum("cij,cj->ci", W, d)).ravel()
     if corr.size:
         # the prior: total corrections of a few cm at most (sigma ring_prior_m)
         total = corr if J.ring_applied is None else corr + J.ring_applied
@@ -200,21 +209,6 @@ def _joint_raw(x, J: _Joint, camera: CameraModel) -> dict:
 
 
 JOINT_TERMS = ("image", "plane", "edge", "corner", "ring")
-
-
-def _left_jacobian(phi: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) left Jacobian of SO(3) at rotation vectors ``phi`` (..., 3):
-    d exp(phi) = [J_l(phi) d phi]x exp(phi)."""
-    phi = np.asarray(phi, dtype=np.float64)
-    th = np.linalg.norm(phi, axis=-1)[..., None, None]
-    K = np.zeros(phi.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
-    small = th < 1e-8
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 0.5, (1 - np.cos(ths)) / ths**2)
-    b = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths**3)
-    return np.eye(3) + a * K + b * (K @ K)
 
 
 def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
@@ -254,7 +248,8 @@ def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
             6 + 6 * np.arange(n)[:, None, None, None] + np.arange(6), blocks.shape
         ).ravel()
     )
-    vals.append(blocks.ravel() / sig["image"])
+    # sigma: px, or one per row (n * Nc * 2,)
+    vals.append((blocks.reshape(-1, 6) / np.reshape(sig["image"], (-1, 1))).ravel())
     row0 += 2 * nc * n
 
     def lidar_rows(p, cap, G, ray, ring_col, ring_share, sigma):
@@ -265,7 +260,7 @@ def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
         v = a + t - tb[cap]
         d_rot = np.cross(a, G) @ Jl
         d_brot = np.einsum("pi,pij->pj", np.cross(G, v), Jlb[cap])
-        block = np.hstack([d_rot, G, d_brot, -G]) / sigma  # (m, 12)
+        block = np.hstack([d_rot, G, d_brot, -G]) / np.reshape(sigma, (-1, 1))  # (m, 12)
         r = row0 + np.arange(len(p))
         rows.append(np.repeat(r, 12))
         c_board = 6 + 6 * cap[:, None] + np.arange(6)
@@ -298,6 +293,8 @@ def _joint_jac(x, J: _Joint, camera: CameraModel, sig: dict):
         p3 = np.repeat(corners_l, 3, axis=0)
         cap3 = np.repeat(J.ccap, 3)
         G = Rb[cap3, :, np.tile(np.arange(3), m)]  # row k of q - corner_b: g = e_k
+        if J.corner_W is not None:  # row k of W (q - corner_b): g = W[k]
+            G = np.einsum("pij,pj->pi", Rb[cap3], J.corner_W.reshape(-1, 3))
         lidar_rows(
             p3,
             cap3,
@@ -361,8 +358,9 @@ def refine_joint(
     in-plane position well but its depth and tilt less so (PnP); the LiDAR measures the
     plane directly: refining both together uses each sensor where it is strong. The sigmas
     start from ``sigmas`` (the fixed-plane fit's) and the PnP RMS, and are re-estimated once
-    from the residuals (1.4826 MAD). The covariance is the extrinsic's 6x6 block of
-    ``(J^T J)^-1 s^2`` (board poses marginalised).
+    from the residuals (1.4826 MAD; per capture too: ``capture_sigma_terms``). The
+    covariance is the extrinsic's 6x6 block of ``(J^T J)^-1 s^2`` (board poses
+    marginalised).
 
     With ``rings`` (per capture: the ring id of every LiDAR board point and of every edge
     point), one range correction per ring is estimated as well: every point, edge point and
@@ -404,16 +402,31 @@ def refine_joint(
     def whiten(raw, sg):
         return np.concatenate([raw[k] / sg[k] for k in JOINT_TERMS if k in raw])
 
+    # --- per-capture sigmas (issue 12 s6; h_dense): each capture's rows of a term weighted
+    # by that capture's own scatter (first its PnP RMS), see residuals.capture_sigmas
+    nc = J.inner.shape[0]
+    row_cap = {"image": np.repeat(np.arange(n), 2 * nc), "plane": J.pcap, "edge": J.ecap}
+    row_cap["corner"] = np.repeat(J.ccap, 3)
+    rms_i = np.array([c.image.reprojection_rms_px for c in captures], dtype=np.float64)
+    per = {"image": np.where(np.isfinite(rms_i), np.maximum(rms_i, 0.05), sig["image"])}
+    per = {k: v for k, v in per.items() if k in s.capture_sigma_terms}
+    # --- end per-capture sigmas
     x = np.zeros(6 + 6 * n + J.n_ring)
     for _ in range(2):  # solve, re-estimate the sigmas, solve again
+        rows = {**sig, **{k: v[row_cap[k]] for k, v in per.items()}}
         x, f, Jw, cost = robust_lm(
-            lambda v, sg=sig: whiten(_joint_raw(v, J, camera), sg),
-            lambda v, sg=sig: _joint_jac(v, J, camera, sg),
+            lambda v, sg=rows: whiten(_joint_raw(v, J, camera), sg),
+            lambda v, sg=rows: _joint_jac(v, J, camera, sg),
             x,
             s.loss,
             s.f_scale,
         )
         raw = _joint_raw(x, J, camera)
+        if s.edge_offset and raw.get("edge", np.zeros(0)).size >= 20:  # (h_dense)
+            # ring ends outside the true edges by a common offset (a beam footprint): the
+            # median signed edge residual; the edge term then measures from the grown box
+            J.half = J.half + float(np.median(raw["edge"]))
+            raw = _joint_raw(x, J, camera)
         floors = {
             "image": 0.02,
             "plane": s.sigma_floor_fraction * s.point_sigma_m,
@@ -427,6 +440,11 @@ def refine_joint(
                 else sig[k]
             )
             for k in sig
+        }
+        per = {  # per-capture sigmas (h_dense)
+            k: capture_sigmas(raw[k], c, n, sig[k], floors[k], s.capture_sigma_prior_rows)
+            for k, c in row_cap.items()
+            if k in s.capture_sigma_terms and k in raw and raw[k].size >= 6
         }
     R, t = pose_from_params(x[:6], T0)
     T = make_transform(R, t)
@@ -459,3 +477,23 @@ def refine_joint(
         info["ring_corrections_m"] = {int(r): float(v) for r, v in zip(J.ring_ids, x[6 + 6 * n :])}
         info["ring_std_m"] = {int(r): float(v) for r, v in zip(J.ring_ids, std)}
     return T, info
+
+
+def joint_linearisation(captures, T_cam_lidar, camera: CameraModel, board: Board, sigmas, s=None):
+    """The joint problem of :func:`refine_joint` (no ring corrections; one common range
+    offset column last, no prior row) at ``T_cam_lidar`` and the PnP board poses, whitened
+    by ``sigmas`` (image px; plane, edge, corner m), for :mod:`.predicted`: (raw residuals
+    per term, sparse Jacobian, capture of every row, R_cam_board (n, 3, 3), t (n, 3))."""
+    s = s or SolverSettings()
+    J = _joint_build(captures, check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4), board, s)
+    one = [
+        (np.zeros(len(c.lidar.points), int), np.zeros(len(c.lidar.edge_points), int))
+        for c in captures
+    ]
+    _joint_rings(J, captures, one, s, 1.0)
+    n = len(captures)
+    x = np.zeros(6 + 6 * n + J.n_ring)
+    raw = _joint_raw(x, J, camera)
+    raw.pop("ring", None)
+    jac = _joint_jac(x, J, camera, {**sigmas, "ring": 1.0})[: sum(v.size for v in raw.values())]
+    return raw, jac, _joint_rows(J)[0], *_board_poses(J, x[6 : 6 + 6 * n].reshape(n, 6))

@@ -35,7 +35,13 @@ Pipeline (:func:`detect_lidar_board`):
 
 Accuracy limit: an upright (axis-aligned) board's vertical position is only known to +/- half
 a ring spacing (the top and bottom edges fall between rings); a board turned ~45 deg has every
-edge crossed by rings and is located to a few millimetres.
+edge crossed by rings and is located to a few millimetres. The result says which: an edge
+counts as determined only when ring end points lie on it away from its corners
+(:func:`~lidarcam.calibration.rectangle.determined_edges`); ``LidarBoard.corners_determined``
+marks the corners both of whose edges are, ``free_directions_lidar`` the in-plane axes along
+which no edge is, ``free_sigma_m`` how well the middle of the rings places the board there
+(the solvers weight the corners along those axes by it and drop other corners that only the
+board's size placed; the consistency check ignores errors along those axes).
 
 Failures raise :class:`~lidarcam.calibration.features.CaptureRejected` with the reason:
 ``no plane of the board's size ...``, ``too few rings on the board ...``,
@@ -58,7 +64,7 @@ from lidarcam.calibration.lidar_candidates import (
     planar_candidates,
 )
 from lidarcam.calibration.lidar_settings import LidarBoardSettings
-from lidarcam.calibration.rectangle import rectangle_sdf
+from lidarcam.calibration.rectangle import determined_edges, rectangle_sdf
 from lidarcam.calibration.ring_edges import ring_edge_points
 from lidarcam.calibration.segmentation import scan_clusters
 from lidarcam.clouds import PointCloud
@@ -81,6 +87,9 @@ REASON_NO_BOARD = "no plane of the board's size"
 REASON_FEW_RINGS = "too few rings on the board"
 REASON_FEW_POINTS = "too few points on the board"
 GROUND_CLEARANCE_M = 0.2  # a candidate whose rectangle comes closer to the ground ranks lower
+# a ring end point this close to a corner (nearer to the other edge than this) belongs to no
+# edge: it cannot tell whether the ring ended on the side or on the top of the board
+CORNER_MARGIN_M = 0.03
 
 
 def _ground_mask(points: np.ndarray, settings: LidarBoardSettings, up: np.ndarray, rng):
@@ -337,6 +346,10 @@ def _to_lidar_board(points, work, cand: BoardCandidate, board: Board) -> LidarBo
     corners = candidate_corners(cand, board)
     edges = cand.origin + cand.edges_q @ cand.basis
     index = np.sort(cand.index)
+    corners_ok, free = _determined(cand, board)
+    # the centre along a free direction: the middle of the outermost rings, each edge within
+    # a ring spacing beyond them (uniform): std spacing / sqrt(24)
+    free_sigma = float(cand.ring_spacing_m) / np.sqrt(24.0) if free.shape[0] else float("nan")
     return LidarBoard(
         points=points[index].copy(),
         normal_lidar=cand.normal.copy(),
@@ -347,4 +360,24 @@ def _to_lidar_board(points, work, cand: BoardCandidate, board: Board) -> LidarBo
         fit_rms_m=cand.fit_rms_m,
         size_m=(float(rect.extent_m[0]), float(rect.extent_m[1])),
         indices=work[index].astype(np.int64),
+        corners_determined=corners_ok,
+        free_directions_lidar=free,
+        free_sigma_m=free_sigma,
     )
+
+
+def _determined(cand: BoardCandidate, board: Board) -> tuple[np.ndarray, np.ndarray]:
+    """Which corners of the candidate's rectangle (``candidate_corners`` order) the rings
+    determine, and the in-plane directions (k, 3) they leave free (see
+    :func:`~lidarcam.calibration.rectangle.determined_edges`: an edge counts when ring end
+    points lie on it away from its corners)."""
+    rect = cand.rect
+    edge_ok = determined_edges(
+        cand.edges_q, rect.centre, rect.theta_rad, board.board_size_m, CORNER_MARGIN_M
+    )
+    corners_ok = edge_ok & np.roll(edge_ok, 1)  # corner k joins edges k - 1 and k
+    c, s = np.cos(rect.theta_rad), np.sin(rect.theta_rad)
+    axes = np.array([[c, s], [-s, c]]) @ cand.basis  # the rectangle's width, height axes
+    free = [axes[0]] if not (edge_ok[1] or edge_ok[3]) else []
+    free += [axes[1]] if not (edge_ok[0] or edge_ok[2]) else []
+    return corners_ok, np.array(free, dtype=np.float64).reshape(-1, 3)

@@ -36,10 +36,13 @@ from .extraction import (
     second_pass,
 )
 from .extrinsic import ExtrinsicResult, solve_extrinsic
+from .predicted import METHOD as PREDICTED
+from .predicted import estimate_noise, predict_std
 from .report import CalibrationReport, capture_rows, ring_corrections_document, write_report
-from .ring_corrections import estimate_ring_corrections, has_rings
+from .ring_corrections import estimate_ring_corrections, has_rings, ring_gate
 from .settings import CalibrationSettings
-from .uncertainty import extrinsic_uncertainty
+from .uncertainty import STATISTICAL, extrinsic_uncertainty
+from .verdict import make_verdict
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +81,10 @@ def solve_outcomes(
     def solve(solver):
         good = [o for o in outcomes if o.features is not None]
         try:
-            return solve_extrinsic([o.features for o in good], camera, board, solver), good
+            feats = [o.features for o in good]
+            T0 = settings.initial_T_cam_lidar
+            T0 = None if T0 is None else np.asarray(T0, dtype=np.float64)
+            return solve_extrinsic(feats, camera, board, solver, T_init=T0), good
         except CalibrationError as exc:
             failed = failure_summary(outcomes)
             raise CalibrationError(
@@ -91,10 +97,24 @@ def solve_outcomes(
         quick, good = solve(replace(settings.solver, joint=False))
         changed = second_pass(outcomes, quick.T_cam_lidar, board, settings)
         log.info("second LiDAR pass guided by the first solution: %d boards changed", changed)
-    if not _ring_stage_wanted(outcomes, settings):
-        return solve(settings.solver)
+    why_not = _ring_stage_wanted(outcomes, settings)
+    if why_not is not None:
+        result, good = solve(settings.solver)
+        stage = {"mode": settings.ring_corrections, "estimated": False, "reason": why_not}
+        return replace(result, ring_stage=stage), good
     if quick is None or changed:  # a fixed-plane fit on the boards as they are now
         quick, good = solve(replace(settings.solver, joint=False))
+    stage = {"mode": "on", "estimated": True, "reason": "ring_corrections is on"}
+    if settings.ring_corrections == "auto":  # the data decide (a held-out test)
+        used_ids = {good[i].id for i in quick.used}
+        T, sig = quick.T_cam_lidar, quick.sigmas
+        gate = ring_gate(outcomes, used_ids, T, camera, board, settings, sig)
+        log.info("ring corrections: %s", gate.reason)
+        stage = {"mode": "auto", "estimated": gate.wanted, "reason": gate.reason}
+        stage["test"] = {k: v for k, v in gate.to_dict().items() if k != "reason"}
+        if not gate.wanted:
+            result, good = solve(settings.solver)
+            return replace(result, ring_stage=stage), good
     corrections, std, _ = estimate_ring_corrections(
         outcomes,
         {good[i].id for i in quick.used},
@@ -106,25 +126,27 @@ def solve_outcomes(
         lambda T: second_pass(outcomes, T, board, settings),
     )
     result, good = solve(settings.solver)
-    return replace(result, ring_corrections_m=corrections, ring_std_m=std), good
+    return replace(result, ring_corrections_m=corrections, ring_std_m=std, ring_stage=stage), good
 
 
-def _ring_stage_wanted(outcomes, settings: CalibrationSettings) -> bool:
+def _ring_stage_wanted(outcomes, settings: CalibrationSettings) -> str | None:
+    """None when the ring stage may run (``on``; ``auto``: its held-out test decides next),
+    else why it does not (the report's ``ring_stage.reason``)."""
     if settings.ring_corrections == "off":
-        return False
+        return "ring_corrections is off"
     n = sum(o.features is not None for o in outcomes)
     if not has_rings(outcomes):
         if settings.ring_corrections == "on":
             log.warning("ring corrections: the clouds have no 'ring' field; not estimated")
-        return False
+        return "the clouds have no 'ring' field"
     if settings.ring_corrections == "auto" and n < settings.ring_min_captures:
-        log.info(
-            "ring corrections: %d captures with features (< %d); not estimated",
-            n,
-            settings.ring_min_captures,
+        why = (  # too few to test them (their held-out test runs from this many on)
+            f"{n} captures with features (< ring_min_captures {settings.ring_min_captures}): "
+            "too few to test the ring corrections"
         )
-        return False
-    return True
+        log.info("ring corrections: %s; not estimated", why)
+        return why
+    return None
 
 
 def calibrate(
@@ -160,6 +182,7 @@ def calibrate(
     t_start = time.perf_counter()
     outcomes = _extract(images, clouds, camera, board, settings)
     timing["features_s"] = time.perf_counter() - t_start
+    file_warnings = _file_warnings(outcomes, camera, board, settings, camera_path, board_path)
     base = {"n_captures": len(outcomes), "camera": camera_path, "board": board.to_dict()}
     t0 = time.perf_counter()
     try:
@@ -167,14 +190,15 @@ def calibrate(
     except CalibrationError as exc:
         if out_dir is not None:
             size_warning = board_size_warning(outcomes, board, settings.board_size_tolerance_m)
-            warnings = ([size_warning] if size_warning else []) + [f"calibration failed: {exc}"]
+            warnings = file_warnings + ([size_warning] if size_warning else [])
+            warnings.append(f"calibration failed: {exc}")
             failed = CalibrationReport(
                 **base, captures=tuple(capture_rows(outcomes)), warnings=tuple(warnings)
             )
             write_report(out_dir / "report.json", failed)
         raise
     timing["solve_s"] = time.perf_counter() - t0
-    warnings: list[str] = []
+    warnings: list[str] = list(file_warnings)
     size_warning = board_size_warning(outcomes, board, settings.board_size_tolerance_m)
     if size_warning:
         warnings.append(size_warning)
@@ -194,6 +218,10 @@ def calibrate(
         settings.leave_one_out,
     )
     timing["leave_one_out_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    used = [features[i] for i in result.used]
+    pred, noise, found = _prediction(used, result, camera, board, settings)
+    timing["prediction_s"] = time.perf_counter() - t0
     for w in result.warnings:
         log.warning(w)
     warnings += result.warnings
@@ -204,14 +232,19 @@ def calibrate(
         warnings=tuple(warnings),
         n_used=len(result.used),
         T_cam_lidar=result.T_cam_lidar,
-        covariance=unc.covariance,
-        covariance_method=unc.method,
+        covariance=pred.covariance,
+        covariance_method=PREDICTED,
         covariance_statistical=result.covariance,
+        covariance_jackknife=unc.covariance if unc.method != STATISTICAL else None,
+        noise_model=noise.to_dict(),
+        verdict=found.to_dict(),
+        verdict_line=found.line(),
         sigmas=result.sigmas,
         reduced_chi2=result.reduced_chi2,
         lidar_ring_corrections=ring_corrections_document(
             result.ring_corrections_m, result.ring_std_m
         ),
+        ring_stage=result.ring_stage,
     )
     outputs: list[Path] = []
     if out_dir is not None:
@@ -228,7 +261,31 @@ def calibrate(
     report = report.with_timing(timing)
     if out_dir is not None:
         outputs.insert(0, write_report(out_dir / "report.json", report))
-    return CalibrationResult(result.T_cam_lidar, unc.covariance, report, result, outcomes, outputs)
+    return CalibrationResult(result.T_cam_lidar, pred.covariance, report, result, outcomes, outputs)
+
+
+def _prediction(used, result: ExtrinsicResult, camera, board, settings: CalibrationSettings):
+    """(predicted accuracy, its noise model, the verdict) of the fit to the ``used`` features
+    (:mod:`.predicted`, :mod:`.verdict`)."""
+    prediction = replace(settings.prediction, solver=settings.solver)
+    noise = estimate_noise(used, result.T_cam_lidar, camera, board, prediction, result.sigmas)
+    pred = predict_std(used, result.T_cam_lidar, camera, board, prediction, noise)
+    found = make_verdict(
+        pred, settings.target_translation_m, settings.target_rotation_deg, len(used)
+    )
+    return pred, noise, found
+
+
+def _file_warnings(outcomes, camera, board, settings, camera_path, board_path) -> list[str]:
+    """Camera / board file mistakes the images show (:mod:`.file_checks`), logged once."""
+    from .file_checks import file_warnings
+
+    found = file_warnings(
+        outcomes, camera, board, settings.image, camera_path or "camera", board_path or "board"
+    )
+    for w in found:
+        log.warning(w)
+    return found
 
 
 def _extract(images, clouds, camera, board, settings) -> list[CaptureOutcome]:
@@ -271,7 +328,14 @@ def _write_outputs(out_dir, report, inputs, outcomes, camera, settings, timing) 
     )
     t0 = time.perf_counter()
     if settings.figures:
-        outputs += write_figures(out_dir, report.captures, outcomes, report.lidar_ring_corrections)
+        outputs += write_figures(
+            out_dir,
+            report.captures,
+            outcomes,
+            report.lidar_ring_corrections,
+            camera,
+            report.T_cam_lidar,
+        )
     if settings.overlays:
         outputs += write_overlays(
             out_dir / "overlays",

@@ -223,3 +223,34 @@ def densest_window(
     _, theta, centre_rot = best
     r = _rotate(q, theta) - centre_rot
     return np.all(np.abs(r) <= np.array([w, h]) / 2.0 + margin_m, axis=1)
+
+
+def determined_edges(
+    edges_q: np.ndarray,
+    centre: np.ndarray,
+    theta: float,
+    size_wh_m: tuple[float, float],
+    corner_margin_m: float,
+    min_points: int = 2,
+) -> np.ndarray:
+    """(4,) bool: which edges of a fitted w x h rectangle the ring end points determine.
+
+    Edges in corner order ``(-w/2,-h/2) -> (w/2,-h/2) -> (w/2,h/2) -> (-w/2,h/2)``: edge k
+    runs from corner k to corner k + 1 (0: y = -h/2, 1: x = +w/2, 2: y = +h/2, 3: x = -w/2
+    in the rectangle's own axes). An end point (E, 2) lies on an edge when it is nearer to
+    that edge than to any other by more than ``corner_margin_m`` (an end point near a corner
+    could belong to either edge: it counts for none); an edge is determined when at least
+    ``min_points`` end points lie on it, i.e. rings cross it (at an angle) rather than end
+    at its corners. Rings parallel to an edge never end on it: such an edge is placed only
+    by the board's known size, not by the data.
+    """
+    if len(edges_q) == 0:
+        return np.zeros(4, bool)
+    half = np.asarray(size_wh_m, dtype=np.float64) / 2.0
+    x, y = _rotate(np.asarray(edges_q, dtype=np.float64) - centre, theta).T
+    # distance of every end point to each edge's line (E, 4), in edge order
+    dist = np.abs(np.stack([y + half[1], x - half[0], y - half[1], x + half[0]], axis=1))
+    order = np.sort(dist, axis=1)
+    on = (order[:, 1] - order[:, 0]) > corner_margin_m
+    counts = np.bincount(np.argmin(dist, axis=1)[on], minlength=4)
+    return counts >= min_points

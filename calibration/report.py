@@ -19,12 +19,21 @@
                "loo_reprojection_error_px": float|null},
       "n_captures": int, "n_used": int,
       "T_cam_lidar": 4x4, "covariance": 6x6 (rx ry rz tx ty tz; rad, m),
-      "covariance_method": str (jackknife over the leave-one-out fits when there are >= 4,
-          else the fit's Jacobian), "covariance_statistical": 6x6 (the Jacobian's),
+      "covariance_method": str (the predicted accuracy, :mod:`.predicted`),
+      "covariance_statistical": 6x6 (the Jacobian's),
+      "covariance_jackknife": 6x6, "std_jackknife": {...} (over the leave-one-out fits,
+          the cross-check; only with >= 4 used captures),
       "std": {"rotation_deg": [3], "translation_m": [3]} (of "covariance"),
+      "noise_model": {...} (what the prediction assumed, :class:`.predicted.NoiseModel`),
+      "verdict": {"enough": bool, "predicted_std": {"translation_m": [3],
+          "rotation_deg": [3]}, "target": {"translation_m": float, "rotation_deg": float},
+          "advice": [str]},
       "sigmas": {"plane": m, "edge": m, "corner": m, "pixel": px},
       "reduced_chi2": float, "reasons": {reason kind: count},
-      "warnings": [str], "lidar_ring_corrections": {...}|null, "timing_s": {...}
+      "warnings": [str], "lidar_ring_corrections": {...}|null,
+      "ring_stage": {"mode": "auto"|"on"|"off", "estimated": bool, "reason": str,
+          "test": {...} (auto: the held-out test's numbers, :class:`.ring_corrections.RingGate`)},
+      "timing_s": {...}
     }
 
 A run that fails (too few usable captures) writes the first part only: "tool" to "mean",
@@ -206,6 +215,11 @@ class CalibrationReport:
     sigmas: dict = field(default_factory=dict)
     reduced_chi2: float = float("nan")
     lidar_ring_corrections: dict | None = None
+    ring_stage: dict | None = None  # why the ring corrections were estimated or not
+    covariance_jackknife: np.ndarray | None = None
+    noise_model: dict | None = None
+    verdict: dict | None = None
+    verdict_line: str | None = None
     timing_s: dict | None = None
     tool: str = f"lidarcam {__version__}"
 
@@ -254,6 +268,16 @@ class CalibrationReport:
             warnings=list(self.warnings),
             lidar_ring_corrections=self.lidar_ring_corrections,
         )
+        if self.ring_stage is not None:
+            out["ring_stage"] = self.ring_stage
+        if self.covariance_jackknife is not None:  # the cross-check of the predicted std
+            out["covariance_jackknife"] = self.covariance_jackknife
+            std = np.sqrt(np.clip(np.diag(self.covariance_jackknife), 0, None))
+            out["std_jackknife"] = {"rotation_deg": np.degrees(std[:3]), "translation_m": std[3:]}
+        if self.noise_model is not None:
+            out["noise_model"] = self.noise_model
+        if self.verdict is not None:
+            out["verdict"] = self.verdict
         if self.timing_s is not None:
             out["timing_s"] = self.timing_s
         return out

@@ -14,13 +14,14 @@ losses, for covariances and iteratively re-weighted solves.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from lidarcam.board import Board, box_sdf
 from lidarcam.camera import CameraModel
+from lidarcam.errors import DataError
 from lidarcam.geometry import invert_transform, transform_points
 
 from .capture_errors import match_corners
@@ -56,6 +57,10 @@ class ResidualProblem:
     corners_c: np.ndarray  # (C, 3) matched camera corners
     corners_uv: np.ndarray  # (C, 2) pixels of the camera corners
     capture_of: dict[str, np.ndarray]  # per term: capture index of every residual row block
+    # (C,) which outer corner (Board.outer_corner_points order) each corner row is
+    corner_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    # (C, 3, 3) camera-frame weight of each corner residual (I, or less along free directions)
+    corner_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
 
 
 def subsample(n: int, at_most: int) -> np.ndarray:
@@ -73,12 +78,14 @@ def build_problem(
     s: SolverSettings,
 ) -> ResidualProblem:
     """Stack the captures' arrays; LiDAR corners are matched to the camera's under ``T0``
-    (4, 4). Boards without points stand in with their centre and corners as plane points;
-    at most ``s.max_points_per_capture`` points per board (evenly subsampled). ``camera``
-    None: no corner pixels (the pixel term is then unusable)."""
+    (4, 4); corners placed by the board's known size rather than by rings give no corner
+    rows, or weaker ones (:func:`_corner_weights`). Boards without points stand in with
+    their centre and corners as plane points; at most ``s.max_points_per_capture`` points
+    per board (evenly subsampled). ``camera`` None: no corner pixels (the pixel term is then
+    unusable)."""
     pts, pn, pd, pcap = [], [], [], []
     edge, eR, et, ecap = [], [], [], []
-    cl, cc, ccap = [], [], []
+    cl, cc, ccap, cidx, cW = [], [], [], [], []
     for k, cap in enumerate(captures):
         im, li = cap.image, cap.lidar
         p = np.asarray(li.points, dtype=np.float64).reshape(-1, 3)
@@ -104,9 +111,13 @@ def build_problem(
                 int(np.argmin(np.linalg.norm(transform_points(T0, corners) - m, axis=1)))
                 for m in matched
             ]
-            cl.append(corners[order])
-            cc.append(im.corners_cam)
-            ccap.append(np.full(4, k))
+            keep, W = _corner_weights(li, T0, s)
+            keep = keep[order]
+            cl.append(corners[order][keep])
+            cc.append(im.corners_cam[keep])
+            ccap.append(np.full(int(keep.sum()), k))
+            cidx.append(np.flatnonzero(keep))
+            cW.append(np.tile(W, (int(keep.sum()), 1, 1)))
     empty3 = np.zeros((0, 3))
     uv = np.zeros((0, 2))
     corners_c = np.vstack(cc) if cc else empty3
@@ -129,7 +140,30 @@ def build_problem(
             "edge": np.concatenate(ecap) if ecap else np.zeros(0, int),
             "corner": np.concatenate(ccap) if ccap else np.zeros(0, int),
         },
+        corner_index=np.concatenate(cidx) if cidx else np.zeros(0, int),
+        corner_W=np.concatenate(cW) if cW else np.zeros((0, 3, 3)),
     )
+
+
+def _corner_weights(li, T0: np.ndarray, s: SolverSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Which of a LiDAR board's corners give corner rows (4,) bool, and the (3, 3) camera-frame
+    weight W of their residual (``W (corner - camera corner)``).
+
+    A corner both of whose edges the rings cross is data: W = I. Along a direction the rings
+    leave free (``free_directions_lidar``: an upright board's vertical) the rectangle sits in
+    the middle of the outermost rings, known to ``free_sigma_m``: all four corners are kept
+    with that component scaled to that uncertainty (4 corners sharing one error: 2 x the
+    sigma each), relative to the corner sigma's floor (the scaled rows never outweigh it).
+    Other corners placed only by the board's known size give no rows."""
+    keep = np.asarray(li.corners_determined, dtype=bool).reshape(-1)
+    free = np.asarray(li.free_directions_lidar, dtype=np.float64).reshape(-1, 3)
+    if free.shape[0] == 0:
+        return keep, np.eye(3)
+    F = np.linalg.qr(T0[:3, :3] @ free.T)[0]  # (3, k) free directions, camera frame
+    sigma_ref = s.sigma_floor_fraction * s.corner_sigma_m
+    sigma_free = 2.0 * float(li.free_sigma_m)
+    scale = min(sigma_ref / sigma_free, 1.0) if np.isfinite(sigma_free) and sigma_free > 0 else 0.0
+    return np.ones(4, bool), np.eye(3) - (1.0 - scale) * F @ F.T
 
 
 def pose_from_params(x: np.ndarray, T0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,7 +186,10 @@ def raw_residuals(x, T0, prob: ResidualProblem, camera: CameraModel, s: SolverSe
     if prob.corners_l.shape[0]:
         c_cam = prob.corners_l @ R.T + t
         if s.use_corners:
-            out["corner"] = (c_cam - prob.corners_c).ravel()
+            d = c_cam - prob.corners_c
+            if prob.corner_W.shape[0] == d.shape[0]:
+                d = np.einsum("cij,cj->ci", prob.corner_W, d)
+            out["corner"] = d.ravel()
         if s.use_pixels:
             uv, ok = camera.project(c_cam)
             r = uv - prob.corners_uv
@@ -219,3 +256,39 @@ def whitened_jacobian(
         rm = whiten(raw_residuals(-dx, T, prob, camera, s), sigmas)
         J[:, j] = (rp - rm) / (2 * h)
     return raw, r0, J
+
+
+def capture_sigmas(
+    residuals: np.ndarray,
+    capture: np.ndarray,
+    n_captures: int,
+    pooled_sigma: float,
+    floor: float,
+    prior_rows: float,
+) -> np.ndarray:
+    """(n_captures,) sigma of one residual term per capture, from its own scatter.
+
+    A capture's noise differs from the pooled one by distance, incidence and image position
+    (a far board's corners and ring ends scatter more than a near board's), which the term's
+    single sigma cannot show: weighting every capture alike by the pooled sigma lets the
+    captures with the most rows, not the most precise ones, decide. Each capture's sigma is
+    its rows' 1.4826 MAD, shrunk towards ``pooled_sigma`` as if the pooled value were
+    ``prior_rows`` more rows (a capture with few rows keeps about the pooled sigma), and at
+    least ``floor``. Captures without rows get ``pooled_sigma``.
+
+    Args:
+        residuals: (m,) the term's raw residuals (m or px); capture: (m,) int capture index
+            of every row.
+    """
+    r = np.abs(np.asarray(residuals, dtype=np.float64).ravel())
+    capture = np.asarray(capture, dtype=int).ravel()
+    if r.shape != capture.shape:
+        raise DataError(f"capture_sigmas: {r.shape} residuals for {capture.shape} capture ids")
+    out = np.full(n_captures, float(pooled_sigma))
+    for i in np.unique(capture):
+        own = r[capture == i]
+        mad = 1.4826 * float(np.median(own))
+        out[i] = np.sqrt(
+            (own.size * mad**2 + prior_rows * pooled_sigma**2) / (own.size + prior_rows)
+        )
+    return np.maximum(out, floor)

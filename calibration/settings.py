@@ -21,6 +21,16 @@ class SolverSettings:
         max_points_per_capture: LiDAR board points per capture used in the plane term
             (evenly subsampled beyond it, for speed).
         reestimate_sigmas: solve twice, re-estimating the sigmas from the first residuals.
+        capture_sigma_terms, capture_sigma_prior_rows: the joint refinement's terms
+            (``image``, ``plane``, ``edge``, ``corner``) whose rows are weighted per capture by
+            that capture's own scatter (its PnP RMS, then its residuals' MAD), shrunk towards
+            the term's pooled sigma as if that were ``capture_sigma_prior_rows`` more rows
+            (:func:`.residuals.capture_sigmas`). Default () = one pooled sigma per term: all
+            four lower the error RMS 10-20 % on simulated captures but raise the real ACFR
+            captures' reprojection error 3-5 %.
+        edge_offset: in the joint refinement, estimate a common outward offset of the ring
+            end points from the board edges (a beam footprint: the median signed edge
+            residual of the first solve) and measure the edge term from the board grown by it.
         reject_outliers, reject_k_mad: reject captures whose error exceeds
             median + k * 1.4826 * MAD of the others (and the absolute floors below).
         reject_floor_*: errors below these never reject a capture.
@@ -45,6 +55,9 @@ class SolverSettings:
     f_scale: float = 2.5
     max_points_per_capture: int = 500
     reestimate_sigmas: bool = True
+    capture_sigma_terms: tuple[str, ...] = ()
+    capture_sigma_prior_rows: float = 10.0
+    edge_offset: bool = True
     reject_outliers: bool = True
     reject_k_mad: float = 4.0
     reject_floor_translation_m: float = 0.05
@@ -60,10 +73,53 @@ class SolverSettings:
         for name in ("point_sigma_m", "edge_sigma_m", "corner_sigma_m", "pixel_sigma_px"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"solver: {name} must be positive")
+        object.__setattr__(self, "capture_sigma_terms", tuple(self.capture_sigma_terms))
+        bad = set(self.capture_sigma_terms) - {"image", "plane", "edge", "corner"}
+        if bad:
+            raise ConfigError(
+                f"solver: capture_sigma_terms must be among image, plane, edge, corner, "
+                f"got {sorted(bad)}"
+            )
+        if self.capture_sigma_prior_rows < 0:
+            raise ConfigError("solver: capture_sigma_prior_rows must be >= 0")
         if self.loss not in ("linear", "huber", "soft_l1", "cauchy", "arctan"):
             raise ConfigError(f"solver: unknown loss {self.loss!r}")
         if self.min_captures < 3:
             raise ConfigError("solver: min_captures must be >= 3 (3 non-parallel boards)")
+
+
+@dataclass(frozen=True)
+class PredictionSettings:
+    """The noise model of the predicted accuracy (:mod:`.predicted`; defaults in one place).
+
+    Attributes:
+        solver: the solver settings the fit used (its sigma floors, terms).
+        capture_tilt_floor_deg, capture_shift_floor_m: floors of the per-capture random
+            offset's std (rotation about each board axis; shift along each), for when few
+            captures cannot show their scatter.
+        range_offset_std_m, scale_floor, view_offset_floor_m: std of the common terms on top
+            of their estimate: a LiDAR range offset (m), a depth scale of the camera's boards
+            against the LiDAR's (relative), an offset along the board normal of (1 - cos(view
+            angle)) x this (m): errors no capture count averages away.
+    """
+
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    capture_tilt_floor_deg: float = 0.02
+    capture_shift_floor_m: float = 0.0005
+    range_offset_std_m: float = 0.0005
+    scale_floor: float = 0.0002
+    view_offset_floor_m: float = 0.0005
+
+    def __post_init__(self):
+        for name in (
+            "capture_tilt_floor_deg",
+            "capture_shift_floor_m",
+            "range_offset_std_m",
+            "scale_floor",
+            "view_offset_floor_m",
+        ):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"prediction: {name} must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -89,12 +145,24 @@ class CalibrationSettings:
             ``board.yaml`` by more than this (either side).
         ring_corrections: ``"auto"`` (default), ``"on"`` or ``"off"``: estimate one range
             correction per LiDAR ring with the extrinsic (:mod:`.ring_corrections`);
-            ``auto``: when the clouds have a ``ring`` field and at least
-            ``ring_min_captures`` captures have features.
+            ``auto``: when the clouds have a ``ring`` field, at least ``ring_min_captures``
+            captures have features and the held-out test says they help
+            (:func:`.ring_corrections.ring_gate`).
+        ring_gate_folds, ring_gate_min_gain, ring_gate_min_t: that test: cross-validation
+            folds over the captures, and how much the corrections must lower the held-out
+            captures' mean squared point-to-plane distance (relative) and how consistently
+            (paired t statistic over the captures) to be estimated.
         ring_iterations: estimate / correct / re-detect passes; ring_prior_m: the Gaussian
             prior (sigma, m) that keeps rings seen by few boards near 0; ring_mean_sigma_m:
             a prior (sigma, m) on the mean correction (None: the data decide).
         jobs: worker processes for the image side (0: the CPU count, at most 4).
+        prediction: the noise model of the predicted accuracy (its ``solver`` is replaced by
+            ``solver`` above when used).
+        target_translation_m, target_rotation_deg: per-axis 1-sigma targets of the verdict
+            (m; deg).
+        initial_T_cam_lidar: optional (4, 4) starting extrinsic (e.g. a recording's
+            ``/tf_static``), used in place of the data-driven first guess of the solve
+            (None: the guess from the boards); stored as a tuple of 4 rows.
     """
 
     solver: SolverSettings = field(default_factory=SolverSettings)
@@ -113,22 +181,65 @@ class CalibrationSettings:
     guide_after: int = 4
     guide_margin_m: float = 0.4
     ring_corrections: str = "auto"
-    ring_min_captures: int = 10
+    ring_min_captures: int = 6
+    ring_gate_folds: int = 3
+    ring_gate_min_gain: float = 0.02
+    ring_gate_min_t: float = 2.0
     ring_iterations: int = 2
     ring_prior_m: float = 0.03
     ring_mean_sigma_m: float | None = None
     jobs: int = 0
+    prediction: PredictionSettings = field(default_factory=PredictionSettings)
+    target_translation_m: float = 0.01
+    target_rotation_deg: float = 0.2
+    initial_T_cam_lidar: tuple | None = None
 
     def __post_init__(self):
         if self.ring_corrections not in ("auto", "on", "off"):
             raise ConfigError(
                 f"ring_corrections must be auto, on or off, got {self.ring_corrections!r}"
             )
+        if self.ring_gate_folds < 2:
+            raise ConfigError(f"ring_gate_folds must be >= 2, got {self.ring_gate_folds}")
+        if not (self.target_translation_m > 0 and self.target_rotation_deg > 0):
+            raise ConfigError(
+                "target_translation_m and target_rotation_deg must be > 0, got "
+                f"{self.target_translation_m}, {self.target_rotation_deg}"
+            )
+        if self.initial_T_cam_lidar is not None:
+            T = _checked_transform(self.initial_T_cam_lidar, "initial_T_cam_lidar")
+            object.__setattr__(self, "initial_T_cam_lidar", tuple(map(tuple, T.tolist())))
 
     def to_dict(self) -> dict:
-        out = {k: v for k, v in self.__dict__.items() if k not in ("solver", "image", "lidar")}
+        skip = ("solver", "image", "lidar", "prediction")
+        out = {k: v for k, v in self.__dict__.items() if k not in skip}
         out["solver"] = asdict(self.solver)
+        out["prediction"] = {k: v for k, v in asdict(self.prediction).items() if k != "solver"}
+        if self.initial_T_cam_lidar is not None:
+            out["initial_T_cam_lidar"] = [list(r) for r in self.initial_T_cam_lidar]
         for k in ("image", "lidar"):
             v = getattr(self, k)
             out[k] = asdict(v) if v is not None and hasattr(v, "__dataclass_fields__") else v
         return out
+
+
+def _checked_transform(value, name: str):
+    """(4, 4) float array of a rigid transform, or ConfigError naming the setting."""
+    import numpy as np
+
+    try:
+        T = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{name}: expected a 4x4 matrix of numbers ({exc})") from exc
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise ConfigError(f"{name}: expected a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if (
+        not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9)
+        or not np.allclose(R @ R.T, np.eye(3), atol=1e-4)
+        or np.linalg.det(R) < 0
+    ):
+        raise ConfigError(
+            f"{name}: not a rigid transform (rotation not orthonormal, or last row not 0 0 0 1)"
+        )
+    return T

@@ -20,6 +20,9 @@ from lidarcam.errors import ConfigError, DataError
 
 MAX_INNER_CORNERS = 1000
 MAX_BOARD_SIZE_M = 20.0  # a backing board larger than this is a unit mistake
+MAX_SQUARE_SIZE_M = 1.0  # a checkerboard square this large is a unit mistake
+# the reason's hint for an image that shows (nx - 1, ny - 1) inner corners but not (nx, ny)
+SQUARES_COUNTED_HINT = "inner_corners counts the corners where 4 squares meet, not the squares"
 
 
 @dataclass(frozen=True)
@@ -64,28 +67,8 @@ class Board:
             )
         if self.square_size_m <= 0 or min(self.board_size_m) <= 0:
             raise ConfigError("board: square_size_m and board_size_m must be positive")
-        if max(self.board_size_m) > MAX_BOARD_SIZE_M:
-            raise ConfigError(
-                f"board: board_size_m {self.board_size_m} beyond {MAX_BOARD_SIZE_M:g} m: "
-                "metres expected"
-            )
-        pattern_w, pattern_h = (nx + 1) * self.square_size_m, (ny + 1) * self.square_size_m
-        if pattern_w > self.board_size_m[0] + 1e-6 or pattern_h > self.board_size_m[1] + 1e-6:
-            raise ConfigError(
-                f"board: the pattern ({pattern_w:.3f} x {pattern_h:.3f} m) does not fit on the "
-                f"board ({self.board_size_m[0]:.3f} x {self.board_size_m[1]:.3f} m); are "
-                "inner_corners given as (width, height)?"
-            )
-        ox, oy = self.pattern_offset_m
-        if (
-            abs(ox) + pattern_w / 2 > self.board_size_m[0] / 2 + 1e-6
-            or abs(oy) + pattern_h / 2 > self.board_size_m[1] / 2 + 1e-6
-        ):
-            raise ConfigError(
-                f"board: pattern_offset_m {self.pattern_offset_m} moves the pattern "
-                f"({pattern_w:.3f} x {pattern_h:.3f} m) off the board "
-                f"({self.board_size_m[0]:.3f} x {self.board_size_m[1]:.3f} m)"
-            )
+        _check_units(self)
+        _check_pattern_fits(self)
 
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> Board:
@@ -95,18 +78,23 @@ class Board:
         data = read_yaml(path)
         if not isinstance(data, dict):
             raise DataError(
-                f"{path}: expected a mapping with inner_corners, square_size_m, board_size_m"
+                f"{path}: expected a mapping with inner_corners, square_size_m, board_size_m "
+                "(or an ACFR params.yaml with a chessboard section)"
             )
         try:
             return cls.from_dict(data)
         except (KeyError, TypeError, ValueError, ConfigError) as exc:
-            raise ConfigError(f"{path}: {exc}") from exc
+            raise ConfigError(f"{path}: {str(exc).removeprefix('board: ')}") from exc
 
     @classmethod
     def from_dict(cls, data: dict) -> Board:
-        """A board from a ``board.yaml`` mapping; ConfigError naming the bad key."""
+        """A board from a ``board.yaml`` mapping, or from the ACFR cam_lidar_calibration
+        ``params.yaml`` mapping (its ``chessboard`` section, see :func:`acfr_board_dict`);
+        ConfigError naming the bad key."""
         from lidarcam.text_io import yaml_integer, yaml_numbers
 
+        if "chessboard" in data and "inner_corners" not in data:
+            data = acfr_board_dict(data)
         missing = [k for k in ("inner_corners", "square_size_m", "board_size_m") if k not in data]
         if missing:
             raise ConfigError(f"missing keys {missing}")
@@ -156,6 +144,137 @@ class Board:
         c = self.board_center
         return c + np.array(
             [[-w / 2, -h / 2, 0], [w / 2, -h / 2, 0], [w / 2, h / 2, 0], [-w / 2, h / 2, 0]]
+        )
+
+
+ACFR_KEYS = (
+    "pattern_size.width",
+    "pattern_size.height",
+    "square_length",
+    "board_dimension.width",
+    "board_dimension.height",
+)
+
+
+def acfr_board_dict(params: dict) -> dict:
+    """``board.yaml`` values from the ``chessboard`` section of an ACFR cam_lidar_calibration
+    ``params.yaml`` (sizes in millimetres).
+
+    ``pattern_size`` {width, height} are inner corners already; ``square_length`` and
+    ``board_dimension`` {width, height} are millimetres; ``translation_error`` {x, y} (mm,
+    optional) is read as that tool's code uses it: the backing board's centre sits at
+    ``-translation_error / 2`` from the pattern centre, so
+    ``pattern_offset_m = translation_error / 2000``.
+
+    Raises:
+        ConfigError: a key missing or not a number, named ``chessboard.<key>``.
+    """
+    section = params.get("chessboard")
+    if not isinstance(section, dict):
+        raise ConfigError("chessboard: expected a mapping (ACFR params.yaml)")
+
+    def value(dotted: str, default=None):
+        node = section
+        for part in dotted.split("."):
+            if not isinstance(node, dict) or part not in node:
+                if default is not None:
+                    return default
+                raise ConfigError(f"chessboard.{dotted}: missing (ACFR params.yaml)")
+            node = node[part]
+        if isinstance(node, bool) or not isinstance(node, int | float):
+            raise ConfigError(f"chessboard.{dotted}: expected a number, got {node!r}")
+        return node
+
+    nx, ny, square, width, height = (value(k) for k in ACFR_KEYS)
+    ex, ey = value("translation_error.x", 0.0), value("translation_error.y", 0.0)
+    return {
+        "inner_corners": [nx, ny],
+        "square_size_m": square / 1000.0,
+        "board_size_m": [width / 1000.0, height / 1000.0],
+        "pattern_offset_m": [ex / 2000.0, ey / 2000.0],
+    }
+
+
+def _fmt_m(values) -> str:
+    return " x ".join(f"{v:g}" for v in values)
+
+
+def _unit_hint(values, plausible_m: tuple[float, float]) -> str:
+    """'; millimetres? 610 x 850 mm = 0.61 x 0.85 m' for sizes that read as mm (or cm)."""
+    hints = [
+        f"{unit}? {_fmt_m(values)} {short} = {_fmt_m([v / div for v in values])} m"
+        for unit, short, div in (("millimetres", "mm", 1000.0), ("centimetres", "cm", 100.0))
+        if plausible_m[0] <= max(abs(v) for v in values) / div <= plausible_m[1]
+    ]
+    return ("; " + " or ".join(hints)) if hints else ""
+
+
+def _check_units(board: Board) -> None:
+    """Sizes written in millimetres (or centimetres) instead of metres: one line naming
+    every such size."""
+    s = board.square_size_m
+    problems = []
+    if s >= MAX_SQUARE_SIZE_M:
+        problems.append(
+            f"square_size_m {s:g} is not a size in metres (a checkerboard square is "
+            f"< {MAX_SQUARE_SIZE_M:g} m){_unit_hint([s], (0.005, 0.5))}"
+        )
+    if max(board.board_size_m) > MAX_BOARD_SIZE_M:
+        problems.append(
+            f"board_size_m {_fmt_m(board.board_size_m)} beyond {MAX_BOARD_SIZE_M:g} m: "
+            f"metres expected{_unit_hint(board.board_size_m, (0.15, 5.0))}"
+        )
+    if problems:
+        raise ConfigError("board: " + "; and ".join(problems))
+
+
+def _check_pattern_fits(board: Board) -> None:
+    """The printed pattern ((nx + 1) x (ny + 1) squares), moved by ``pattern_offset_m``, lies
+    on the backing board; when it does not, say the likely mistake: inner_corners counting
+    the squares, given as (height, width), or the offset in millimetres."""
+    nx, ny = board.inner_corners
+    s = board.square_size_m
+    bw, bh = board.board_size_m
+    eps = 1e-6
+    pattern_w, pattern_h = (nx + 1) * s, (ny + 1) * s
+    if pattern_w > bw + eps or pattern_h > bh + eps:
+        if (ny + 1) * s <= bw + eps and (nx + 1) * s <= bh + eps:
+            hint = (
+                f"inner_corners looks like (height, width): it is (width, height), width "
+                f"along board_size_m[0]: [{ny}, {nx}] fits"
+            )
+        elif nx * s <= bw + eps and ny * s <= bh + eps:
+            hint = (
+                f"inner_corners looks like the number of squares ({nx} x {ny}): it counts "
+                "the inner corners, where 4 squares meet, one fewer than the squares along "
+                f"each side: [{nx - 1}, {ny - 1}]"
+            )
+        elif ny * s <= bw + eps and nx * s <= bh + eps:
+            hint = (
+                f"inner_corners looks like the number of squares as (height, width) "
+                f"({nx} x {ny}): it counts the inner corners, where 4 squares meet, as "
+                f"(width, height): [{ny - 1}, {nx - 1}]"
+            )
+        else:
+            hint = "check inner_corners, square_size_m and board_size_m"
+        raise ConfigError(
+            f"board: inner_corners [{nx}, {ny}] with square_size_m {s:g} make a "
+            f"{pattern_w:.3f} x {pattern_h:.3f} m pattern ({nx + 1} x {ny + 1} squares), which "
+            f"does not fit on the board ({bw:.3f} x {bh:.3f} m); {hint}"
+        )
+    ox, oy = board.pattern_offset_m
+    if abs(ox) + pattern_w / 2 > bw / 2 + eps or abs(oy) + pattern_h / 2 > bh / 2 + eps:
+        margins = ((bw - pattern_w) / 2, (bh - pattern_h) / 2)
+        hint = (
+            _unit_hint(board.pattern_offset_m, (0.0, max(margins)))
+            if max(abs(ox), abs(oy)) >= 1
+            else ""
+        )
+        raise ConfigError(
+            f"board: pattern_offset_m {list(board.pattern_offset_m)} moves the pattern "
+            f"({pattern_w:.3f} x {pattern_h:.3f} m) off the board ({bw:.3f} x {bh:.3f} m): "
+            f"it can be at most {margins[0]:.3f} m along the width and {margins[1]:.3f} m "
+            f"along the height{hint}"
         )
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 import traceback
 
@@ -24,6 +25,7 @@ log = logging.getLogger("lidarcam")
 # group ("" = top level, "bench" = `lidarcam bench ...`).
 SUBCOMMANDS = [
     ("", "lidarcam.calibration.cli", "add_calibrate"),
+    ("", "lidarcam.calibration.plan_cli", "add_plan"),
     ("", "lidarcam.calibration.intrinsics_cli", "add_intrinsics"),
     ("", "lidarcam.datasets.sim.cli", "add_simulate"),
     ("", "lidarcam.fusion.cli", "add_fuse"),
@@ -72,13 +74,60 @@ def add_subcommand(subparsers, module_name: str, function: str) -> None:
     add(subparsers)
 
 
+def expanded_glob_hint(argv: list[str], extras: list[str]) -> str | None:
+    """The message for an unquoted glob that the shell expanded, or None.
+
+    ``--clouds pcd/*.pcd`` without quotes reaches the program as ``--clouds pcd/a.pcd
+    pcd/b.pcd ...``: the option keeps the first path and the others are left over
+    (``extras``, the arguments argparse could not place). When the words that follow an
+    option are existing paths and all but the first are left over, the message names the
+    option, how many paths it got, and the quoted pattern to give instead (their common
+    start and end around a ``*``). Every subcommand gets it: :func:`main` runs it on the
+    words argparse leaves.
+
+    Args:
+        argv: the command-line words (without the program name).
+        extras: the words argparse could not place (``parse_known_args``).
+    """
+    left = set(extras)
+    for k, word in enumerate(argv):
+        if not word.startswith("--"):
+            continue
+        option, _, inline = word.partition("=")
+        values = [inline] if inline else []
+        for following in argv[k + 1 :]:
+            if following.startswith("-"):
+                break
+            values.append(following)
+        if len(values) < 2 or not set(values[1:]) <= left:
+            continue
+        if not all(os.path.exists(v) for v in values):  # a shell expands to existing paths
+            continue
+        start = os.path.commonprefix(values).rstrip("0123456789")  # pose1, pose10 -> pose
+        end = os.path.commonprefix([v[len(start) :][::-1] for v in values])[::-1]
+        end = end.lstrip("0123456789")
+        return (
+            f"{option} got {len(values)} paths ({values[0]}, {values[1]}, ...): the shell "
+            f"expanded an unquoted glob; quote it: {option} '{start}*{end}'"
+        )
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         parser = build_parser()
     except LidarcamError as exc:
         print(f"lidarcam: error: {exc}", file=sys.stderr)
         return 2
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        hint = expanded_glob_hint(argv, extras)
+        if hint:
+            name = " ".join(filter(None, (args.command, getattr(args, "bench_command", None))))
+            print(f"lidarcam {name}: error: {hint}", file=sys.stderr)
+            return 2
+        args = parser.parse_args(argv)  # argparse's own message and exit code 2
     level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "func", None):

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import logging
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,9 +48,18 @@ log = logging.getLogger("bench")
 
 
 def run_case(
-    seed: int, camera: str, beams: int, noise_m: float, image_sides, settings, distance_m=(2.0, 6.0)
+    seed: int,
+    camera: str,
+    beams: int,
+    noise_m: float,
+    image_sides,
+    settings,
+    distance_m=(2.0, 6.0),
+    compare_off: str | None = None,
 ):
-    """One (seed, camera, LiDAR, noise): errors of ours and of the reference per pose count."""
+    """One (seed, camera, LiDAR, noise): errors of ours and of the reference per pose count;
+    ``compare_off``: a boolean ``SolverSettings`` field, also solved with it False
+    (``off_t_m``, ``off_r_deg``)."""
     sim = Simulation.prepare(
         SimSettings(
             lidar=BEAMS[beams],
@@ -104,6 +114,13 @@ def run_case(
             row["n_used"] = len(res.used)
         except CalibrationError as exc:
             row["error"] = str(exc)
+        if compare_off:
+            try:
+                off = replace(settings.solver, **{compare_off: False})
+                res = solve_extrinsic(feats, sim.camera, sim.board, off)
+                row["off_t_m"], row["off_r_deg"] = transform_difference(res.T_cam_lidar, truth)
+            except CalibrationError:
+                pass
         with_image = [i for i, o in enumerate(sub) if o.image_board is not None]
         if len(with_image) >= 3:
             T_ref = solve_planes_reference(
@@ -208,6 +225,33 @@ def markdown(rows, n_seeds: int, distance_m=(2.0, 6.0)) -> str:
             f"| {camera} | {beams} | {noise * 100:.0f} cm | {ot * 100:.2f} | {rt * 100:.2f} | "
             f"{ot / rt:.2f} | {orr:.3f} | {rr:.3f} | {orr / rr:.2f} |"
         )
+    if any(r.get("off_t_m") is not None for r in rows):
+        lines += [
+            "",
+            "Translation (cm) / rotation (deg) with the compared setting on | off "
+            "(``--compare-off``), median over seeds:",
+            "",
+            "| camera | beams | noise | " + " | ".join(f"{n} poses" for n in POSES) + " |",
+            "| --- | --- | --- | " + " | ".join("---" for _ in POSES) + " |",
+        ]
+        for camera, beams, noise in cases:
+            cells = []
+            for n in POSES:
+                sel = [
+                    r
+                    for r in rows
+                    if (r["camera"], r["beams"], r["noise_m"], r["poses"])
+                    == (camera, beams, noise, n)
+                ]
+                v = [median(sel, k) for k in ("ours_t_m", "ours_r_deg", "off_t_m", "off_r_deg")]
+                cells.append(
+                    "n/a"
+                    if None in v
+                    else f"{v[0] * 100:.2f} / {v[1]:.3f} \\| {v[2] * 100:.2f} / {v[3]:.3f}"
+                )
+            lines.append(
+                f"| {camera} | {beams} | {noise * 100:.0f} cm | " + " | ".join(cells) + " |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -224,6 +268,11 @@ def main() -> int:
         nargs=2,
         default=(2.0, 6.0),
         help="board distance range (m), the simulator's default 2-6",
+    )
+    ap.add_argument(
+        "--compare-off",
+        default=None,
+        help="a boolean solver setting (e.g. capture_sigmas) also solved with it off",
     )
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
@@ -253,7 +302,9 @@ def main() -> int:
             )
             for beams in beam_list:
                 for noise in noises:
-                    case = run_case(seed, camera, beams, noise, images, settings, distance)
+                    case = run_case(
+                        seed, camera, beams, noise, images, settings, distance, args.compare_off
+                    )
                     rows += case
                     r20 = next(r for r in case if r["poses"] == 20)
                     log.info(

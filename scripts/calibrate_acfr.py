@@ -60,12 +60,9 @@ from lidarcam.geometry import (
 from lidarcam.io import write_json, write_yaml
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "acfr_vlp16_checkerboard"
-BOARD = {
-    "inner_corners": [5, 7],
-    "square_size_m": 0.095,
-    "board_size_m": [0.61, 0.85],
-    "pattern_offset_m": [0.002, 0.0],
-}
+# the board as the original tool's own params.yaml gives it (Board.from_file reads that file;
+# its translation_error of 2 mm puts the pattern centre 1 mm off the board centre)
+BOARD_FILE = DATA / "params.yaml"
 # VLP-16 datasheet: horizontal beam divergence 3.0 mrad. The ring end points on the board are
 # then not inside its edges (thin-ray model) but about on them: the footprint growth nearly
 # cancels the half azimuth step (3.5 mrad at 10 Hz). Measured: the LiDAR board extent drops
@@ -114,7 +111,7 @@ def main() -> int:
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     args.out.mkdir(parents=True, exist_ok=True)
-    write_yaml(args.out / "board.yaml", BOARD)
+    write_yaml(args.out / "board.yaml", Board.from_file(BOARD_FILE).to_dict())
     camera_file = args.camera or args.data / "camera_info.yaml"
     settings = CalibrationSettings(
         export_kitti=True,

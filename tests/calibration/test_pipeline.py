@@ -60,9 +60,10 @@ def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
     assert rc == 0
     printed = capsys.readouterr().out
     assert "used 8 of 8 captures" in printed
-    last = printed.strip().splitlines()[-1]
+    lines = printed.strip().splitlines()
+    assert lines[-1].startswith("verdict: ")  # the last line: enough or not, and why
     for name in ("extrinsics.yaml", "report.json", "static_transform_publisher.txt"):
-        assert name in last  # the last line lists every file written
+        assert name in lines[-2]  # the line before lists every file written
     ros = (out / "static_transform_publisher.txt").read_text()
     assert "velodyne cam0_optical" in ros and "--child-frame-id cam0_optical" in ros
     truth = read_ground_truth(sim_folder)["T_cam_lidar"]
@@ -82,8 +83,8 @@ def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
     assert np.array(report["covariance"]).shape == (6, 6)
     # the jackknife over the leave-one-out fits: where the noise model holds (simulated),
     # about the Jacobian's (measured 0.75-1.2x); on real data it is 3-8x wider
-    assert report["covariance_method"].startswith("jackknife over the 8 ")
-    jack = np.sqrt(np.diag(report["covariance"]))
+    assert report["covariance_method"].startswith("predicted")
+    jack = np.sqrt(np.diag(report["covariance_jackknife"]))
     stat = np.sqrt(np.diag(report["covariance_statistical"]))
     assert (jack > stat / 3).all() and (jack < 3 * stat).all() and (jack[3:] < 0.01).all()
     for name in (

@@ -1,0 +1,426 @@
+"""Predicted accuracy of the extrinsic for a set of captures, and the verdict built on it.
+
+The per-point noise of the joint problem (:mod:`.joint`) is not all there is: each capture
+also carries errors shared by all its rows (the LiDAR's view of the board shifted or tilted
+against the camera's: segmentation and edge bias, a range bias on the rings that cross it,
+the PnP pose's own error beyond the corners' noise). Treating its thousands of points as
+independent overstates what a capture tells. The noise model (:class:`NoiseModel`) is:
+
+- per term (image px, plane / edge / corner m) independent noise, sigma from the residuals;
+- per capture a random relative pose of the LiDAR's board against the camera's, 6
+  components in the board frame (rotation about the board's x, y, z, rad; shift along them,
+  m; about / from the board centre), independent between captures, std per component
+  estimated from the captures (the maximum-likelihood fit of each capture's estimated
+  offset and its white-noise variance; floors :class:`PredictionSettings`);
+- common terms no number of captures averages away (``COMMON_NAMES``): a LiDAR range
+  offset along every ray, a depth scale of the camera's boards against the LiDAR's, an
+  offset along the board normal growing with the view angle; estimated from the captures'
+  offsets and counted as one error of that size (plus a floor each).
+
+The solver weights every row as independent (its own sigmas): the predicted covariance is
+the sandwich of that estimator under this noise, ``S^-1 (S + sum_k u_k Q u_k^T + C Sc
+C^T) S^-1``, with ``S`` the extrinsic's information with the board poses marginalised,
+``u_k`` how capture k's random offset moves the estimate, ``C`` how the common terms do and
+``Sc`` their covariance; then x ``inflation`` = nu / (nu - 2), nu = 6n - 9 (the offsets'
+variances come from 6n numbers less the fitted extrinsic and common terms). The solver's
+per-capture sigmas (``SolverSettings.capture_sigmas``) and the ring corrections' own
+uncertainty are not modelled. Every capture contributes additive terms
+(:class:`Information`), so adding a hypothetical capture is cheap (the planner's use:
+``predict_std(..., extra=[...])``).
+
+Order of the covariance: (rx, ry, rz, tx, ty, tz), rad about the camera axes and m (as
+:attr:`.extrinsic.ExtrinsicResult.covariance`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lidarcam.board import Board
+from lidarcam.camera import CameraModel
+from lidarcam.errors import ConfigError
+from lidarcam.geometry import check_transform
+
+from .features import CaptureFeatures
+from .joint import JOINT_TERMS, joint_linearisation
+from .settings import PredictionSettings, SolverSettings
+
+METHOD = "predicted: noise model from the residuals, per-capture offsets, common terms"
+_LIDAR_TERMS = np.array([JOINT_TERMS.index(k) for k in ("plane", "edge", "corner")])
+COMMON_NAMES = ("range_offset_m", "depth_scale", "view_offset_m")
+EFFECT_NAMES = ("tilt_x_rad", "tilt_y_rad", "spin_rad", "shift_x_m", "shift_y_m", "offset_m")
+
+
+@dataclass(frozen=True)
+class PredictedStd:
+    """Predicted 1-sigma of the extrinsic.
+
+    Attributes:
+        translation_m: (3,) std of tx, ty, tz (m, camera axes).
+        rotation_deg: (3,) std of the rotation about the camera's x, y, z (deg).
+        covariance: (6, 6) (rx, ry, rz, tx, ty, tz), rad and m.
+    """
+
+    translation_m: np.ndarray
+    rotation_deg: np.ndarray
+    covariance: np.ndarray
+
+    @classmethod
+    def from_covariance(cls, cov: np.ndarray) -> PredictedStd:
+        std = np.sqrt(np.clip(np.diag(cov), 0, None))
+        return cls(std[3:].copy(), np.degrees(std[:3]), np.array(cov, dtype=np.float64))
+
+    def to_dict(self) -> dict:
+        return {
+            "translation_m": [float(v) for v in self.translation_m],
+            "rotation_deg": [float(v) for v in self.rotation_deg],
+        }
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """What :func:`estimate_noise` found (see the module docstring).
+
+    Attributes:
+        sigmas: per-row noise per term: "image" px, "plane", "edge", "corner" m.
+        effect_std: (6,) std of the per-capture random offset (``EFFECT_NAMES``: rotation about
+            the board's x, y, z in rad, shift along them in m).
+        common_std: (3,) floor std of the common terms (``COMMON_NAMES``: a LiDAR range
+            offset along every ray, m; a depth scale of the camera's boards against the
+            LiDAR's, relative; an offset along the board normal of (1 - cos(view angle)) x
+            this, m), counted on top of their estimate.
+        common: (3, 3) what the captures show of the common terms: the part of
+            g g^T (g: their estimate) beyond its own noise, or None.
+        inflation: variance factor for the small sample the effects were estimated from.
+        n_captures: captures it was estimated from.
+    """
+
+    sigmas: dict
+    effect_std: np.ndarray
+    common_std: tuple[float, float, float]
+    inflation: float
+    n_captures: int
+    common: np.ndarray | None = None
+
+    def to_dict(self) -> dict:
+        return {
+            "sigmas": {k: float(v) for k, v in self.sigmas.items()},
+            "capture_offset_std": dict(zip(EFFECT_NAMES, (float(v) for v in self.effect_std))),
+            "common_std": dict(zip(COMMON_NAMES, (float(v) for v in self.common_std))),
+            "common_estimated_std": None
+            if self.common is None
+            else dict(zip(COMMON_NAMES, (float(v) for v in np.sqrt(np.diag(self.common))))),
+            "inflation": float(self.inflation),
+            "n_captures": int(self.n_captures),
+        }
+
+
+@dataclass
+class _CaptureBlock:
+    """One capture's linearised rows, split by parameter group."""
+
+    A_e: np.ndarray  # (m, 6) extrinsic columns
+    A_b: np.ndarray  # (m, 6) its board's columns
+    G: np.ndarray  # (m, 3) the common terms' columns (``COMMON_NAMES``)
+    D: np.ndarray  # (m, 6) the random offset's columns (zero on image rows)
+    r: np.ndarray  # (m,) whitened residuals
+    term: np.ndarray  # (m,)
+
+
+def _effect_map(R_cam_board: np.ndarray, t_cam_board: np.ndarray, centre_b: np.ndarray):
+    """(6, 6) board-pose parameters (rotation about the board origin in camera axes,
+    translation in the camera frame) of a relative offset given in the board frame about the
+    board centre ``centre_b`` (3,): rotation w_b, shift s_b."""
+    M = np.zeros((6, 6))
+    M[:3, :3] = R_cam_board
+    c = R_cam_board @ centre_b  # board centre from its origin, camera axes
+    # a point X moves by w x (X - t - c) + R s = w x (X - t) + (c x w + R s)
+    cx = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+    M[3:, :3] = cx @ R_cam_board
+    M[3:, 3:] = R_cam_board
+    return M
+
+
+@dataclass
+class _Linear:
+    """The joint problem linearised (:func:`.joint.joint_linearisation`): whitened
+    Jacobian (extrinsic 6, 6 per board, the range offset last), residuals, capture and term
+    of every row, the board poses."""
+
+    jacobian: object
+    residuals: np.ndarray
+    row_capture: np.ndarray
+    row_term: np.ndarray
+    R_cam_board: np.ndarray
+    t_cam_board: np.ndarray
+
+
+def _linearise(captures, T, camera, board, sigmas, solver) -> _Linear:
+    from scipy.sparse import csr_matrix, hstack
+
+    raw, jac, caps, Rb, tb = joint_linearisation(captures, T, camera, board, sigmas, solver)
+    if jac.shape[1] == 6 + 6 * len(captures):  # no LiDAR rows: a zero range column
+        jac = hstack([jac, csr_matrix((jac.shape[0], 1))])
+    keys = [k for k in JOINT_TERMS if k in raw]
+    r = np.concatenate([raw[k] / sigmas[k] for k in keys])
+    terms = np.concatenate([np.full(raw[k].size, JOINT_TERMS.index(k)) for k in keys])
+    return _Linear(jac.tocsr(), r, caps[: r.size], terms, Rb, tb)
+
+
+def _blocks(lin: _Linear, board: Board) -> list[_CaptureBlock]:
+    Jw = lin.jacobian
+    n = lin.R_cam_board.shape[0]
+    centre_b = board.outer_corner_points().mean(axis=0)
+    out = []
+    for k in range(n):
+        rows = np.flatnonzero(lin.row_capture == k)
+        A = Jw[rows].toarray()
+        A_b = A[:, 6 + 6 * k : 12 + 6 * k]
+        lidar = np.isin(lin.row_term[rows], _LIDAR_TERMS)
+        R, t = lin.R_cam_board[k], lin.t_cam_board[k]
+        D = (A_b @ _effect_map(R, t, centre_b)) * lidar[:, None]
+        centre = t + R @ centre_b
+        # a depth scale s: the camera's board at (1 + s) its distance, the LiDAR's where it is
+        a_s = (A_b[:, 3:] @ -centre) * lidar
+        # an offset along the normal growing with the view angle: (1 - cos) metres
+        cos_view = abs(float(R[:, 2] @ centre)) / max(float(np.linalg.norm(centre)), 1e-9)
+        a_v = D[:, 5] * (1.0 - cos_view)
+        G = np.column_stack([A[:, -1], a_s, a_v])
+        out.append(_CaptureBlock(A[:, :6], A_b, G, D, lin.residuals[rows], lin.row_term[rows]))
+    return out
+
+
+@dataclass
+class Information:
+    """Additive per-capture terms of the predicted covariance (see the module docstring)."""
+
+    S: np.ndarray  # (6, 6) information, board poses marginalised
+    UQU: np.ndarray  # (6, 6) sum_k u_k Q u_k^T
+    C: np.ndarray  # (6, 3) sum_k C_k: how the common terms move the estimate
+    n: int
+
+    def __add__(self, other: Information) -> Information:
+        return Information(
+            self.S + other.S, self.UQU + other.UQU, self.C + other.C, self.n + other.n
+        )
+
+    def covariance(self, noise: NoiseModel) -> np.ndarray:
+        """(6, 6) predicted covariance of the extrinsic under ``noise``."""
+        w, V = np.linalg.eigh((self.S + self.S.T) / 2)
+        w = np.maximum(w, max(float(w.max()), 1.0) * 1e-14)
+        S_inv = (V / w) @ V.T
+        floors = np.asarray(noise.common_std, dtype=np.float64)
+        extra = self.UQU + (self.C * floors**2) @ self.C.T
+        if noise.common is not None:  # the common terms as estimated (jointly: correlated)
+            extra = extra + self.C @ noise.common @ self.C.T
+        # S^-1 (S + extra) S^-1, written so that a direction no capture constrains keeps
+        # its (huge) S^-1
+        cov = (S_inv + S_inv @ extra @ S_inv) * noise.inflation
+        return (cov + cov.T) / 2
+
+
+def _information(blocks: Sequence[_CaptureBlock], noise: NoiseModel) -> Information:
+    Q = np.diag(np.asarray(noise.effect_std, dtype=np.float64) ** 2)
+    S, UQU, C = np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, len(COMMON_NAMES)))
+    for b in blocks:
+        H_bb = b.A_b.T @ b.A_b
+        H_eb = b.A_e.T @ b.A_b
+        K = np.linalg.solve(H_bb + 1e-12 * np.eye(6), H_eb.T).T  # H_eb H_bb^-1
+        S += b.A_e.T @ b.A_e - K @ H_eb.T
+        u = b.A_e.T @ b.D - K @ (b.A_b.T @ b.D)
+        UQU += u @ Q @ u.T
+        C += b.A_e.T @ b.G - K @ (b.A_b.T @ b.G)
+    return Information(S, UQU, C, len(blocks))
+
+
+def capture_information(
+    captures: Sequence[CaptureFeatures],
+    T_cam_lidar: np.ndarray,
+    camera: CameraModel,
+    board: Board,
+    noise: NoiseModel,
+    settings: PredictionSettings | None = None,
+) -> Information:
+    """The additive terms of ``captures`` (linearised at ``T_cam_lidar`` and their PnP board
+    poses, whitened by ``noise.sigmas``); sum them with ``+`` and call ``.covariance``."""
+    if not captures:
+        return Information(np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, 3)), 0)
+    s = settings or PredictionSettings()
+    lin = _linearise(captures, T_cam_lidar, camera, board, noise.sigmas, s.solver)
+    return _information(_blocks(lin, board), noise)
+
+
+def _ml_variance(est: np.ndarray, var: np.ndarray) -> float:
+    """Maximum-likelihood s^2 >= 0 of est_k ~ N(0, s^2 + var_k)."""
+    ok = np.isfinite(est) & np.isfinite(var) & (var > 0)
+    est, var = est[ok], var[ok]
+    if est.size == 0:
+        return 0.0
+    scale = max(float(np.sqrt(np.median(est**2 + var))), 1e-12)
+    grid = np.r_[0.0, scale**2 * np.logspace(-6, 2, 161)]
+    tot = var[None, :] + grid[:, None]
+    ll = -0.5 * (np.log(tot) + est[None, :] ** 2 / tot).sum(axis=1)
+    return float(grid[int(np.argmax(ll))])
+
+
+def _default_sigmas(captures, solver: SolverSettings, sigmas: dict | None) -> dict:
+    rms = np.array([c.image.reprojection_rms_px for c in captures], dtype=np.float64)
+    rms = rms[np.isfinite(rms)]
+    base = {
+        "image": max(float(np.median(rms)) if rms.size else 0.5, 0.05),
+        "plane": solver.point_sigma_m,
+        "edge": solver.edge_sigma_m,
+        "corner": solver.corner_sigma_m,
+    }
+    base.update({k: v for k, v in (sigmas or {}).items() if k in base})
+    return base
+
+
+def estimate_noise(
+    captures: Sequence[CaptureFeatures],
+    T_cam_lidar: np.ndarray,
+    camera: CameraModel,
+    board: Board,
+    settings: PredictionSettings | None = None,
+    sigmas: dict | None = None,
+) -> NoiseModel:
+    """The noise model of a fit (``T_cam_lidar``: its extrinsic) from its captures' residuals.
+
+    Per capture, the board pose and the random offset are fitted to its rows (linearised at
+    the PnP pose); the per-term sigmas are 1.4826 MAD of what is left, corrected for the
+    rows' leverage (twice, starting from ``sigmas``: the fit's, else the solver's defaults).
+    The common terms (``COMMON_NAMES``) are fitted to the captures' offsets
+    (generalised least squares, with the extrinsic's 6), and each offset component's std is
+    the maximum-likelihood one of what is left (x 6n / (6n - 8): the fitted terms), not below
+    the settings' floors; the common terms' std is their estimate, not below the floors.
+    """
+    s = settings or PredictionSettings()
+    T = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
+    if len(captures) < 1:
+        raise ConfigError("estimate_noise: no captures")
+    sig = _default_sigmas(captures, s.solver, sigmas)
+    floors = {
+        "image": 0.02,
+        "plane": s.solver.sigma_floor_fraction * s.solver.point_sigma_m,
+        "edge": s.solver.sigma_floor_fraction * s.solver.edge_sigma_m,
+        "corner": s.solver.sigma_floor_fraction * s.solver.corner_sigma_m,
+    }
+    blocks, fits = _local_fits(captures, T, camera, board, sig, s)
+    for _ in range(2):
+        res = np.concatenate([f[2] for f in fits])
+        lev = np.concatenate([f[3] for f in fits])
+        term = np.concatenate([b.term for b in blocks])
+        new = dict(sig)
+        for name in sig:
+            m = term == JOINT_TERMS.index(name)
+            dof = float(np.clip(1 - lev[m], 0, 1).sum())
+            if m.sum() >= 6 and dof >= 3:  # MAD, corrected for what the fit absorbed
+                mad = 1.4826 * float(np.median(np.abs(res[m]))) * np.sqrt(m.sum() / dof)
+                new[name] = max(mad * sig[name], floors[name])
+        sig = new
+        blocks, fits = _local_fits(captures, T, camera, board, sig, s)
+    est, var, offsets, common, n = _offsets(blocks, fits, s)
+    floor = np.array(
+        [np.radians(s.capture_tilt_floor_deg)] * 3 + [s.capture_shift_floor_m] * 3, dtype=float
+    )
+    effect = np.sqrt(np.maximum(offsets, floor**2))
+    # small sample: the offsets' variances are estimated from 6n numbers less the fitted
+    # extrinsic and common terms: E[nu / chi2_nu] = nu / (nu - 2)
+    nu = 6 * n - 6 - len(COMMON_NAMES)
+    inflation = nu / (nu - 2) if nu > 4 else 3.0
+    floors = (s.range_offset_std_m, s.scale_floor, s.view_offset_floor_m)
+    return NoiseModel(sig, effect, floors, float(inflation), n, common)
+
+
+def _local_fits(captures, T, camera, board, sig, s: PredictionSettings):
+    """Per capture, its board pose and random offset fitted to its rows (whitened by
+    ``sig``): (blocks, [(parameters (12,), their covariance, residuals, leverages)])."""
+    blocks = _blocks(_linearise(captures, T, camera, board, sig, s.solver), board)
+    fits = []
+    for b in blocks:
+        L = np.hstack([b.A_b, b.D])
+        w, V = np.linalg.eigh(L.T @ L)
+        cov = (V / np.maximum(w, 1e-12 * max(float(w.max()), 1e-30))) @ V.T
+        theta = -cov @ (L.T @ b.r)
+        leverage = np.einsum("ij,jk,ik->i", L, cov, L)  # rows' share of the fit
+        fits.append((theta, cov, b.r + L @ theta, leverage))
+    return blocks, fits
+
+
+def _offsets(blocks, fits, s: PredictionSettings):
+    """Per capture the estimated random offset (n, 6) and its white-noise variance (n, 6),
+    the offsets' variance per component (6,) and the common terms (``COMMON_NAMES``):
+    a generalised least-squares fit of the common terms (with the extrinsic's 6) to the
+    captures' offsets, alternated with the maximum-likelihood variances of what is left."""
+    n = len(blocks)
+    est = np.array([theta[6:] for theta, *_ in fits])
+    var = np.array([np.diag(cov)[6:] for _, cov, *_ in fits])
+    F, info = [], []
+    for b, (_, cov, *_) in zip(blocks, fits):
+        L = np.hstack([b.A_b, b.D])
+        A_g = np.column_stack([b.A_e, b.G])
+        F.append((cov @ (L.T @ A_g))[6:])  # how the offsets respond to the common terms
+        H = L.T @ L
+        Hbb = H[:6, :6] + 1e-12 * np.eye(6)
+        info.append(H[6:, 6:] - H[6:, :6] @ np.linalg.solve(Hbb, H[:6, 6:]))
+    Q = np.zeros(6)
+    p = 6 + len(COMMON_NAMES)
+    for _ in range(3):
+        W = [I @ np.linalg.inv(np.eye(6) + np.diag(Q) @ I) for I in info]
+        M = sum(f.T @ w @ f for f, w in zip(F, W))
+        g = -np.linalg.lstsq(M, sum(f.T @ w @ e for f, w, e in zip(F, W, est)), rcond=1e-10)[0]
+        left = est + np.array([f @ g for f in F])
+        dof = 6 * n / max(6 * n - p, 1)  # the fitted common terms and extrinsic
+        Q = np.array([_ml_variance(left[:, j], var[:, j]) for j in range(6)]) * dof
+    # g g^T less its noise (the common block of M^-1, the extrinsic marginalised)
+    cov_g = np.linalg.pinv(M, rcond=1e-10)[6:, 6:]
+    w, V = np.linalg.eigh(np.outer(g[6:], g[6:]) - cov_g)
+    common = (V * np.clip(w, 0, None)) @ V.T
+    return left, var, Q, common, n
+
+
+def predict_std(
+    captures: Sequence[CaptureFeatures],
+    T_cam_lidar: np.ndarray,
+    camera: CameraModel,
+    board: Board,
+    settings: PredictionSettings | None = None,
+    noise: NoiseModel | None = None,
+    extra: Sequence[CaptureFeatures] = (),
+) -> PredictedStd:
+    """Predicted 1-sigma of ``T_cam_lidar`` fitted to ``captures`` (+ ``extra``).
+
+    Args:
+        captures: the captures of the fit (>= 1; >= 3 for a full constraint).
+        T_cam_lidar: (4, 4) the fit's extrinsic (the linearisation point).
+        noise: the noise model (default: :func:`estimate_noise` of ``captures``); pass it to
+            evaluate many ``extra`` sets cheaply (the terms of ``captures`` are cached for the
+            last few (captures, T, noise) seen).
+        extra: hypothetical captures (features as they would be measured at ``T_cam_lidar``,
+            zero residual): they add information under ``noise``.
+    """
+    s = settings or PredictionSettings()
+    if not captures and not extra:
+        raise ConfigError("predict_std: no captures")
+    nm = noise if noise is not None else estimate_noise(captures, T_cam_lidar, camera, board, s)
+    key = (tuple(id(c) for c in captures), np.asarray(T_cam_lidar).tobytes(), id(nm), id(camera))
+    hit = _CACHE.get(key)
+    if hit is None:  # the entry holds the objects, so their ids stay theirs
+        hit = (
+            list(captures),
+            nm,
+            camera,
+            capture_information(captures, T_cam_lidar, camera, board, nm, s),
+        )
+        _CACHE[key] = hit
+        while len(_CACHE) > 4:
+            _CACHE.pop(next(iter(_CACHE)))
+    base = hit[3]
+    info = base + capture_information(extra, T_cam_lidar, camera, board, nm, s) if extra else base
+    return PredictedStd.from_covariance(info.covariance(nm))
+
+
+_CACHE: dict = {}

@@ -1,0 +1,224 @@
+"""Planned versus random board poses on the simulator (issue 12 section 3).
+
+Per seed (VLP-16, pinhole, 2 cm range noise): 12 random board poses of the simulator; the
+first 3 are calibrated, :func:`lidarcam.calibration.plan_next_poses` proposes the next
+``--n-planned`` poses from them (one plan, greedy order), each proposed pose is simulated
+(``dataclasses.replace(sim, poses_T_cam_board=...)``, its own noise streams) and the
+calibration is repeated with 3 random + the first m planned (m = 1 .. n), against 3 .. 12
+random. Every calibration is the library's (image and LiDAR sides on the rendered image and
+swept cloud, the guided second pass, the joint solve). Writes ``OUT/bench_plan.json``,
+``OUT/bench_plan.png`` (error against the number of captures) and prints a markdown table.
+
+    nice -n 10 .venv/bin/python scripts/bench_plan.py --seeds 0 1 2 3 4 --out /tmp/bench_plan
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import logging
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+
+def calibrate_outcomes(outcomes, camera, board, settings):
+    """Library solve on copies of ``outcomes`` (the second LiDAR pass changes them)."""
+    from lidarcam.calibration import solve_outcomes
+    from lidarcam.errors import CalibrationError
+
+    try:
+        result, good = solve_outcomes(copy.deepcopy(outcomes), camera, board, settings)
+    except CalibrationError as exc:
+        return None, None, str(exc)
+    return result, good, None
+
+
+def run_seed(seed: int, n_random: int, n_planned: int, noise_m: float, log) -> dict:
+    from lidarcam.calibration import (
+        CalibrationSettings,
+        PlanSettings,
+        plan_next_poses,
+        process_arrays,
+        scan_pattern,
+    )
+    from lidarcam.calibration.plan_features import canonical_from_plan
+    from lidarcam.datasets.sim import SimSettings, Simulation
+    from lidarcam.geometry import transform_difference
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    sim = Simulation.prepare(
+        SimSettings(
+            lidar="vlp16", camera="pinhole", n_poses=n_random, seed=seed, range_noise_m=noise_m
+        )
+    )
+    st = CalibrationSettings(figures=False, overlays=False, leave_one_out=False, jobs=1)
+
+    def outcome(s, i):
+        cap = s.capture(i)
+        return process_arrays(cap.name, cap.image, cap.cloud, s.camera, s.board, st)
+
+    rand = [outcome(sim, i) for i in range(n_random)]
+
+    def error(outcomes):
+        res, good, why = calibrate_outcomes(outcomes, sim.camera, sim.board, st)
+        if res is None:
+            return None, None, why
+        dt, dr = transform_difference(res.T_cam_lidar, sim.T_cam_lidar)
+        return (float(dt), float(dr)), (res, good), None
+
+    curve_random = {}
+    for n in range(3, n_random + 1):
+        e, _, why = error(rand[:n])
+        curve_random[n] = e
+        log.info("seed %d random %d: %s", seed, n, e or why)
+    e3, fit3, why = error(rand[:3])
+    if fit3 is None:  # the library could not calibrate the 3 random captures: not counted
+        log.warning("seed %d: the first 3 random captures do not calibrate (%s)", seed, why)
+        return {"seed": seed, "random": curve_random, "start_failed": why}
+    res3, good3 = fit3
+    feats = [good3[i].features for i in res3.used]
+    tp, cp = time.perf_counter(), time.process_time()
+    plan = plan_next_poses(
+        feats,
+        res3.T_cam_lidar,
+        sim.camera,
+        sim.board,
+        scan_pattern([o.cloud for o in rand[:3]]),
+        PlanSettings(n_poses=n_planned),
+        None,
+        res3.sigmas,
+    )
+    plan_s, plan_cpu = time.perf_counter() - tp, time.process_time() - cp
+    planned_T = [canonical_from_plan(p.T_cam_board, sim.board) for p in plan.poses]
+    sim2 = replace(sim, poses_T_cam_board=list(sim.poses_T_cam_board) + planned_T)
+    planned = [outcome(sim2, n_random + k) for k in range(len(planned_T))]
+    curve_planned = {3: e3}
+    for m in range(1, len(planned) + 1):
+        e, _, why = error(rand[:3] + planned[:m])
+        curve_planned[3 + m] = e
+        log.info("seed %d planned 3+%d: %s", seed, m, e or why)
+    return {
+        "seed": seed,
+        "random": curve_random,
+        "planned": curve_planned,
+        "planned_failed": [o.id for o in planned if o.features is None],
+        "plan": plan.to_dict(),
+        "plan_s": plan_s,
+        "plan_cpu_s": plan_cpu,
+        "seconds": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - c0,
+    }
+
+
+def summary_table(runs: list[dict]) -> str:
+    """Markdown: per number of captures, median and max error (cm, deg) over the seeds."""
+    ns = sorted(
+        {int(n) for r in runs for n in r["random"]} | {int(n) for r in runs for n in r["planned"]}
+    )
+    rows = [
+        "| captures | random: median / max translation (cm) | random: median / max rotation (deg) "
+        "| planned (3 random + planned): median / max translation (cm) | planned: median / max "
+        "rotation (deg) |",
+        "|---|---|---|---|---|",
+    ]
+
+    def stats(kind, n):
+        vals = [r[kind].get(n) or r[kind].get(str(n)) for r in runs]
+        if any(v is None for v in vals):
+            ok = [v for v in vals if v is not None]
+            miss = len(vals) - len(ok)
+        else:
+            ok, miss = vals, 0
+        if not ok:
+            return "-", "-"
+        t = np.array([v[0] for v in ok]) * 100
+        d = np.array([v[1] for v in ok])
+        tail = f" ({miss} failed)" if miss else ""
+        return (
+            f"{np.median(t):.2f} / {t.max():.2f}{tail}",
+            f"{np.median(d):.3f} / {d.max():.3f}",
+        )
+
+    for n in ns:
+        rt, rr = stats("random", n)
+        pt, pr = stats("planned", n)
+        rows.append(f"| {n} | {rt} | {rr} | {pt} | {pr} |")
+    return "\n".join(rows)
+
+
+def curve_figure(runs: list[dict], path: Path) -> None:
+    from lidarcam.figures import pyplot
+    from lidarcam.io import save_figure
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for kind, colour in (("random", "tab:grey"), ("planned", "tab:red")):
+        ns = sorted({int(n) for r in runs for n in r[kind]})
+        for j, (ax, scale) in enumerate(zip(axes, (100.0, 1.0))):
+            for r in runs:
+                pts = [(n, r[kind][n][j] * scale) for n in ns if r[kind].get(n)]
+                if pts:
+                    ax.plot(*zip(*pts), color=colour, alpha=0.3, lw=1)
+            med = [
+                (n, np.median([r[kind][n][j] * scale for r in runs if r[kind].get(n)]))
+                for n in ns
+                if any(r[kind].get(n) for r in runs)
+            ]
+            ax.plot(*zip(*med), color=colour, lw=2.5, marker="o", label=f"{kind} (median)")
+    axes[0].axhline(1.0, color="k", ls=":", lw=1)
+    axes[1].axhline(0.2, color="k", ls=":", lw=1)
+    axes[0].set_ylabel("translation error (cm)")
+    axes[1].set_ylabel("rotation error (deg)")
+    for ax in axes:
+        ax.set_xlabel("captures (planned: 3 random + planned)")
+        ax.set_yscale("log")
+        ax.legend()
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle(f"VLP-16, pinhole, 2 cm range noise, {len(runs)} seeds: planned vs random poses")
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    ap.add_argument("--n-random", type=int, default=12)
+    ap.add_argument("--n-planned", type=int, default=9)
+    ap.add_argument("--noise-m", type=float, default=0.02)
+    ap.add_argument("--out", type=Path, default=Path("/tmp/bench_plan"))
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    log = logging.getLogger("bench_plan")
+    log.setLevel(logging.INFO)
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs = []
+    failed = []
+    for seed in args.seeds:
+        r = run_seed(seed, args.n_random, args.n_planned, args.noise_m, log)
+        if "start_failed" in r:
+            failed.append(r)
+            print(f"seed {seed}: not counted: 3 random captures: {r['start_failed']}", flush=True)
+            continue
+        runs.append(r)
+        (args.out / "bench_plan.json").write_text(json.dumps(runs + failed, indent=1))
+        print(
+            f"seed {seed}: 6 random {r['random'].get(6)}, 3+3 planned {r['planned'].get(6)}; "
+            f"plan {r['plan_s']:.1f} s wall / {r['plan_cpu_s']:.1f} s CPU; seed "
+            f"{r['seconds']:.0f} s wall / {r['cpu_s']:.0f} s CPU",
+            flush=True,
+        )
+    curve_figure(runs, args.out / "bench_plan.png")
+    table = summary_table(runs)
+    (args.out / "bench_plan.md").write_text(table + "\n")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,138 @@
+"""The predicted accuracy of the extrinsic (calibration/predicted.py) and the verdict on it
+(calibration/verdict.py): it shrinks with captures, shows a direction no capture constrains,
+and the calibrate command ends with the verdict."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from synthetic_features import BOARD, CAMERA, T_TRUE, make_captures
+
+from lidarcam.calibration.features import CaptureFeatures
+from lidarcam.calibration.predicted import PredictedStd, estimate_noise, predict_std
+from lidarcam.calibration.settings import CalibrationSettings, PredictionSettings
+from lidarcam.calibration.verdict import make_verdict
+from lidarcam.cli import main
+from lidarcam.errors import ConfigError
+
+
+@pytest.fixture(scope="module")
+def captures():
+    return make_captures(12, seed=1, noise_m=0.01)
+
+
+@pytest.fixture(scope="module")
+def noise(captures):
+    return estimate_noise(captures, T_TRUE, CAMERA, BOARD)
+
+
+def test_noise_model_from_the_residuals(noise):
+    d = noise.to_dict()
+    # 1 cm range-like noise on the synthetic points: the plane sigma is about that
+    assert 0.006 < d["sigmas"]["plane"] < 0.014
+    assert set(d["capture_offset_std"]) == {
+        "tilt_x_rad", "tilt_y_rad", "spin_rad", "shift_x_m", "shift_y_m", "offset_m"
+    }  # fmt: skip
+    assert noise.n_captures == 12 and 1.0 < noise.inflation < 1.1
+
+
+def test_predicted_std_shrinks_with_more_captures(captures, noise):
+    stds = [predict_std(captures[:n], T_TRUE, CAMERA, BOARD, noise=noise) for n in (4, 8, 12)]
+    for a, b in zip(stds, stds[1:]):
+        assert (b.translation_m[:2] < a.translation_m[:2]).all()
+        assert (b.translation_m <= 1.02 * a.translation_m).all()
+        assert (b.rotation_deg < a.rotation_deg).all()
+    # in-plane: about 1 / sqrt(n); along the camera axis the common terms (no number of
+    # captures averages them away) take a larger share
+    assert (stds[-1].translation_m[:2] < 0.7 * stds[0].translation_m[:2]).all()
+    assert stds[0].covariance.shape == (6, 6)
+    assert set(stds[0].to_dict()) == {"translation_m", "rotation_deg"}
+
+
+def test_extra_captures_add_information_cheaply(captures, noise):
+    base = predict_std(captures[:6], T_TRUE, CAMERA, BOARD, noise=noise)
+    more = predict_std(captures[:6], T_TRUE, CAMERA, BOARD, noise=noise, extra=captures[6:9])
+    assert (more.translation_m < base.translation_m).all()
+    # the same as if they were measured (zero residual: the noise model is given)
+    full = predict_std(captures[:9], T_TRUE, CAMERA, BOARD, noise=noise)
+    assert np.allclose(more.covariance, full.covariance, rtol=1e-6, atol=1e-12)
+
+
+def _no_corners(c: CaptureFeatures) -> CaptureFeatures:
+    return CaptureFeatures(c.id, c.image, replace(c.lidar, corners_lidar=np.full((4, 3), np.nan)))
+
+
+def test_parallel_boards_leave_their_in_plane_direction_undetermined(noise):
+    """Boards all facing the camera, crossed by level rings only (edge points on the side
+    edges, no corners): nothing places the LiDAR along the camera's y."""
+    parallel = [_no_corners(c) for c in make_captures(6, seed=2, noise_m=0.01, parallel=True)]
+    tilted = [_no_corners(c) for c in make_captures(6, seed=2, noise_m=0.01)]
+    p = predict_std(parallel, T_TRUE, CAMERA, BOARD, noise=noise)
+    t = predict_std(tilted, T_TRUE, CAMERA, BOARD, noise=noise)
+    assert p.translation_m[1] > 100 * t.translation_m[1]
+    assert t.translation_m[1] < 0.02
+    v = make_verdict(p, 0.01, 0.2, len(parallel))
+    assert not v.enough
+    assert "camera's y" in v.advice[0] and "tilt the board" in v.advice[0]
+
+
+def test_verdict_fields_and_line():
+    cov = np.diag(np.r_[[np.radians(0.05)] * 3, 0.002, 0.03, 0.003] ** 2)
+    v = make_verdict(PredictedStd.from_covariance(cov), 0.01, 0.2, 5)
+    d = v.to_dict()
+    assert set(d) == {"enough", "predicted_std", "target", "advice"}
+    assert d["enough"] is False and d["target"] == {"translation_m": 0.01, "rotation_deg": 0.2}
+    assert np.allclose(d["predicted_std"]["translation_m"], [0.002, 0.03, 0.003])
+    assert "translation along the camera's y" in d["advice"][0] and "3.0x" in d["advice"][0]
+    assert "40 more captures" in d["advice"][0]  # 5 * (3^2 - 1)
+    assert v.line().startswith("verdict: NOT enough for the target 1 cm / 0.2 deg")
+    ok = make_verdict(PredictedStd.from_covariance(cov / 100), 0.01, 0.2, 5)
+    assert ok.enough and ok.advice == () and "meets the target" in ok.line()
+
+
+def test_settings_validation():
+    with pytest.raises(ConfigError, match="target_translation_m and target_rotation_deg"):
+        CalibrationSettings(target_translation_m=0.0)
+    with pytest.raises(ConfigError, match="target_translation_m and target_rotation_deg"):
+        CalibrationSettings(target_rotation_deg=-1.0)
+    with pytest.raises(ConfigError, match="capture_shift_floor_m must be >= 0"):
+        PredictionSettings(capture_shift_floor_m=-0.001)
+    with pytest.raises(ConfigError, match="verdict: target_translation_m"):
+        make_verdict(PredictedStd.from_covariance(np.eye(6)), 0.0, 0.2, 3)
+    with pytest.raises(ConfigError, match="predict_std: no captures"):
+        predict_std([], T_TRUE, CAMERA, BOARD)
+
+
+def test_calibrate_cli_target_flags_validated(sim_folder, tmp_path, capsys):
+    rc = main(
+        ["calibrate", "--folder", str(sim_folder), "--out", str(tmp_path / "o")]
+        + ["--target-translation-m", "0"]
+    )
+    assert rc == 2
+    assert "target_translation_m and target_rotation_deg must be > 0" in capsys.readouterr().err
+
+
+def test_calibrate_cli_ends_with_the_verdict(sim_folder, tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = main(
+        ["calibrate", "--folder", str(sim_folder), "--out", str(out), "--no-figures"]
+        + ["--no-overlays", "--target-translation-m", "0.001", "--target-rotation-deg", "0.5"]
+    )
+    assert rc == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[-1].startswith("verdict: NOT enough for the target 0.1 cm / 0.5 deg")
+    assert "weakest: " in lines[-1] and "more captures" in lines[-1]
+    assert any(line.startswith("std (predicted") for line in lines)
+    assert any("cross-check, jackknife" in line for line in lines)
+    report = json.loads((out / "report.json").read_text())
+    v = report["verdict"]
+    assert v["enough"] is False and v["target"] == {"translation_m": 0.001, "rotation_deg": 0.5}
+    assert np.allclose(v["predicted_std"]["translation_m"], report["std"]["translation_m"])
+    assert report["covariance_method"].startswith("predicted")
+    assert np.array(report["covariance_jackknife"]).shape == (6, 6)
+    # 8 simulated captures at 1 cm range noise: a few mm (measured 0.2-0.6 cm per axis)
+    assert all(0.0005 < s < 0.02 for s in v["predicted_std"]["translation_m"])
+    assert report["noise_model"]["n_captures"] == 8

@@ -36,6 +36,7 @@ _WHERE = {
     "image_side": "extraction",
     "image_sides": "extraction",
     "lidar_side": "extraction",
+    "lidar_outcomes": "extraction",
     "process_arrays": "extraction",
     "process_capture": "extraction",
     "second_pass": "extraction",

@@ -309,6 +309,32 @@ def extract_all(captures, camera, board, settings) -> list[CaptureOutcome]:
     return outcomes
 
 
+def lidar_outcomes(image_outcomes, clouds, camera, board, settings) -> list[CaptureOutcome]:
+    """The LiDAR sides of captures whose image sides are known (``image_outcomes``: one
+    :class:`CaptureOutcome` per capture with ``image_board`` or a ``reason``; ``clouds``
+    aligned), detected as :func:`extract_all` does (guided once enough captures have
+    features). For studies that detect the images once and the LiDAR many times."""
+    image_outcomes, clouds = list(image_outcomes), list(clouds)
+    if len(image_outcomes) != len(clouds):
+        raise ConfigError(
+            f"lidar_outcomes: {len(image_outcomes)} image sides for {len(clouds)} clouds"
+        )
+
+    def make(o, cloud):
+        def f(guess):
+            out = CaptureOutcome(
+                o.id, None, None, reason=o.reason, cloud=cloud, image_board=o.image_board
+            )
+            if o.image_board is not None:
+                lidar_side(out, board, settings, guess)
+            return out
+
+        return f
+
+    makers = [make(o, c) for o, c in zip(image_outcomes, clouds)]
+    return extract_all(makers, camera, board, settings)
+
+
 def second_pass(outcomes, T_cam_lidar, board, settings) -> int:
     """Re-detect every capture's LiDAR board guided by ``T_cam_lidar`` (a solution from
     many captures): captures detected before the first guess, or on the wrong object, get

@@ -29,8 +29,7 @@ import numpy as np
 from lidarcam.calibration import (
     CalibrationSettings,
     CaptureOutcome,
-    extract_all,
-    lidar_side,
+    lidar_outcomes,
     process_arrays,
     solve_extrinsic,
     solve_outcomes,
@@ -75,19 +74,7 @@ def run_case(
     caps = [sim.capture(i) for i in range(max(POSES))]
     truth = sim.T_cam_lidar
 
-    def make(i):
-        def f(guess):
-            o = image_sides[i]
-            out = CaptureOutcome(
-                o.id, None, None, reason=o.reason, cloud=caps[i].cloud, image_board=o.image_board
-            )
-            if o.image_board is not None:
-                lidar_side(out, sim.board, settings, guess)
-            return out
-
-        return f
-
-    outcomes = extract_all([make(i) for i in range(len(caps))], sim.camera, sim.board, settings)
+    outcomes = lidar_outcomes(image_sides, [c.cloud for c in caps], sim.camera, sim.board, settings)
     try:  # the second guided pass, as calibrate() does (result discarded: per-n solves below)
         solve_outcomes(outcomes, sim.camera, sim.board, settings)
     except CalibrationError:

@@ -45,8 +45,7 @@ import numpy as np
 from lidarcam.calibration import (
     CalibrationSettings,
     CaptureOutcome,
-    extract_all,
-    lidar_side,
+    lidar_outcomes,
     process_arrays,
     solve_extrinsic,
     solve_outcomes,
@@ -181,20 +180,9 @@ def run_case(seed, lidar, camera, noise_m, n_poses, images, settings, variants, 
     caps = [sim.capture(i) for i in range(n_poses)]
     truth = sim.T_cam_lidar
 
-    def make(i):
-        def f(guess):
-            cid, ib, reason = images[i]
-            out = CaptureOutcome(
-                cid, None, None, reason=reason, cloud=caps[i].cloud, image_board=ib
-            )
-            if ib is not None:
-                lidar_side(out, board, settings, guess)
-            return out
-
-        return f
-
+    sides = [CaptureOutcome(c, None, None, reason=r, image_board=ib) for c, ib, r in images]
     t0 = time.process_time()
-    outcomes = extract_all([make(i) for i in range(n_poses)], sim.camera, board, settings)
+    outcomes = lidar_outcomes(sides, [c.cloud for c in caps], sim.camera, board, settings)
     try:
         solve_outcomes(outcomes, sim.camera, board, settings)
     except CalibrationError:

@@ -34,9 +34,8 @@ from scipy.spatial.transform import Rotation
 from lidarcam.calibration import (
     CalibrationSettings,
     CaptureOutcome,
-    extract_all,
     extrinsic_uncertainty,
-    lidar_side,
+    lidar_outcomes,
     process_arrays,
     solve_extrinsic,
     solve_outcomes,
@@ -91,19 +90,7 @@ def features(seed: int, camera: str, lidar: str, images, settings):
     sim = _sim(seed, camera, lidar, False)
     caps = [sim.capture(i) for i in range(max(POSES))]
 
-    def make(i):
-        def f(guess):
-            o = images[i]
-            out = CaptureOutcome(
-                o.id, None, None, reason=o.reason, cloud=caps[i].cloud, image_board=o.image_board
-            )
-            if o.image_board is not None:
-                lidar_side(out, sim.board, settings, guess)
-            return out
-
-        return f
-
-    outcomes = extract_all([make(i) for i in range(len(caps))], sim.camera, sim.board, settings)
+    outcomes = lidar_outcomes(images, [c.cloud for c in caps], sim.camera, sim.board, settings)
     try:  # the second guided pass, as calibrate() does
         solve_outcomes(outcomes, sim.camera, sim.board, settings)
     except CalibrationError:

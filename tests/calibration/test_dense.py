@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from synthetic_features import BOARD, CAMERA, T_TRUE, make_captures
 
-from lidarcam.calibration import joint
 from lidarcam.calibration.extrinsic import solve_extrinsic
 from lidarcam.calibration.residuals import capture_sigmas
 from lidarcam.calibration.settings import SolverSettings
@@ -40,32 +39,6 @@ def test_capture_sigma_settings_are_checked():
     with pytest.raises(ConfigError, match=r"capture_sigma_terms .* got \['pixel'\]"):
         SolverSettings(capture_sigma_terms=("image", "pixel"))
     assert SolverSettings(capture_sigma_terms=["image"]).capture_sigma_terms == ("image",)
-
-
-def test_joint_jacobian_with_one_sigma_per_row_matches_finite_differences():
-    caps = make_captures(3, seed=5, noise_m=0.003)
-    J = joint._joint_build(caps, T_TRUE, BOARD, SolverSettings())
-    rng = np.random.default_rng(1)
-    n_img = 2 * BOARD.inner_corner_points().shape[0] * len(caps)
-    sig = {
-        "image": rng.uniform(0.1, 1.0, n_img),
-        "plane": rng.uniform(0.005, 0.02, J.pts.shape[0]),
-        "edge": rng.uniform(0.005, 0.02, J.edge.shape[0]),
-        "corner": rng.uniform(0.01, 0.05, 3 * J.corners_l.shape[0]),
-    }
-    x = rng.normal(0, 0.01, 6 + 6 * len(caps))
-
-    def fun(v):
-        raw = joint._joint_raw(v, J, CAMERA)
-        return np.concatenate([raw[k] / sig[k] for k in joint.JOINT_TERMS if k in raw])
-
-    analytic = joint._joint_jac(x, J, CAMERA, sig).toarray()
-    numeric = np.empty_like(analytic)
-    for j in range(x.size):
-        d = np.zeros_like(x)
-        d[j] = 1e-6
-        numeric[:, j] = (fun(x + d) - fun(x - d)) / 2e-6
-    assert np.abs(analytic - numeric).max() < 1e-4 * np.abs(numeric).max()
 
 
 def test_joint_weights_the_noisy_captures_down():

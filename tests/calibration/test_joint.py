@@ -75,6 +75,25 @@ def test_joint_jacobian_matches_finite_differences():
     J.ring_mean_sigma_m = 0.01
     sig = {"image": 0.2, "plane": 0.01, "edge": 0.02, "corner": 0.03, "ring": 0.03}
     x = np.random.default_rng(0).normal(0, 0.01, 6 + 6 * len(caps) + J.n_ring)
+    assert_jacobian_matches(J, sig, x)
+
+
+def test_joint_jacobian_with_one_sigma_per_row_matches_finite_differences():
+    caps = make_captures(3, seed=5, noise_m=0.003)
+    J = joint._joint_build(caps, T_TRUE, BOARD, SolverSettings())
+    rng = np.random.default_rng(1)
+    n_img = 2 * BOARD.inner_corner_points().shape[0] * len(caps)
+    sig = {
+        "image": rng.uniform(0.1, 1.0, n_img),
+        "plane": rng.uniform(0.005, 0.02, J.pts.shape[0]),
+        "edge": rng.uniform(0.005, 0.02, J.edge.shape[0]),
+        "corner": rng.uniform(0.01, 0.05, 3 * J.corners_l.shape[0]),
+    }
+    assert_jacobian_matches(J, sig, rng.normal(0, 0.01, 6 + 6 * len(caps)))
+
+
+def assert_jacobian_matches(J, sig: dict, x: np.ndarray) -> None:
+    """The joint problem's analytic Jacobian at ``x`` equals central differences."""
 
     def fun(v):
         raw = joint._joint_raw(v, J, CAMERA)

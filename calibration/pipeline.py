@@ -39,7 +39,7 @@ from .extrinsic import ExtrinsicResult, solve_extrinsic
 from .predicted import METHOD as PREDICTED
 from .predicted import estimate_noise, predict_std
 from .report import CalibrationReport, capture_rows, ring_corrections_document, write_report
-from .ring_corrections import estimate_ring_corrections, has_rings, ring_gate
+from .ring_corrections import board_rings, estimate_ring_corrections, has_rings, ring_gate
 from .settings import CalibrationSettings
 from .uncertainty import STATISTICAL, extrinsic_uncertainty
 from .verdict import make_verdict
@@ -220,7 +220,8 @@ def calibrate(
     timing["leave_one_out_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     used = [features[i] for i in result.used]
-    pred, noise, found = _prediction(used, result, camera, board, settings)
+    used_outcomes = [good[i] for i in result.used]
+    pred, noise, found = _prediction(used, result, camera, board, settings, used_outcomes)
     timing["prediction_s"] = time.perf_counter() - t0
     for w in result.warnings:
         log.warning(w)
@@ -264,12 +265,26 @@ def calibrate(
     return CalibrationResult(result.T_cam_lidar, pred.covariance, report, result, outcomes, outputs)
 
 
-def _prediction(used, result: ExtrinsicResult, camera, board, settings: CalibrationSettings):
+def _prediction(used, result: ExtrinsicResult, camera, board, settings, outcomes=None):
     """(predicted accuracy, its noise model, the verdict) of the fit to the ``used`` features
-    (:mod:`.predicted`, :mod:`.verdict`)."""
+    (:mod:`.predicted`, :mod:`.verdict`); when the ring corrections were estimated, their
+    uncertainty is in it (the rings of the ``outcomes`` of ``used``)."""
     prediction = replace(settings.prediction, solver=settings.solver)
     noise = estimate_noise(used, result.T_cam_lidar, camera, board, prediction, result.sigmas)
-    pred = predict_std(used, result.T_cam_lidar, camera, board, prediction, noise)
+    rings = None
+    if (result.ring_stage or {}).get("estimated") and outcomes is not None:
+        rings = [board_rings(o.cloud, o.features.lidar) for o in outcomes]
+    pred = predict_std(
+        used,
+        result.T_cam_lidar,
+        camera,
+        board,
+        prediction,
+        noise,
+        rings=rings,
+        ring_prior_m=settings.ring_prior_m,
+        ring_mean_sigma_m=settings.ring_mean_sigma_m,
+    )
     found = make_verdict(
         pred, settings.target_translation_m, settings.target_rotation_deg, len(used)
     )

@@ -22,9 +22,10 @@ the sandwich of that estimator under this noise, ``S^-1 (S + sum_k u_k Q u_k^T +
 C^T) S^-1``, with ``S`` the extrinsic's information with the board poses marginalised,
 ``u_k`` how capture k's random offset moves the estimate, ``C`` how the common terms do and
 ``Sc`` their covariance; then x ``inflation`` = nu / (nu - 2), nu = 6n - 9 (the offsets'
-variances come from 6n numbers less the fitted extrinsic and common terms). The solver's
-per-capture sigmas (``SolverSettings.capture_sigmas``) and the ring corrections' own
-uncertainty are not modelled. Every capture contributes additive terms
+variances come from 6n numbers less the fitted extrinsic and common terms). With the
+per-ring range corrections estimated (``rings``), each ring's correction is an unknown
+with its prior, marginalised (:mod:`.ring_information`). The solver's per-capture sigmas
+(``SolverSettings.capture_sigmas``) are not modelled. Every capture contributes additive terms
 (:class:`Information`), so adding a hypothetical capture is cheap (the planner's use:
 ``predict_std(..., extra=[...])``).
 
@@ -46,6 +47,7 @@ from lidarcam.geometry import check_transform
 
 from .features import CaptureFeatures
 from .joint import JOINT_TERMS, joint_linearisation
+from .ring_information import embed_rings, ring_marginal_covariance, ring_row_shares
 from .settings import PredictionSettings, SolverSettings
 
 METHOD = "predicted: noise model from the residuals, per-capture offsets, common terms"
@@ -128,6 +130,7 @@ class _CaptureBlock:
     D: np.ndarray  # (m, 6) the random offset's columns (zero on image rows)
     r: np.ndarray  # (m,) whitened residuals
     term: np.ndarray  # (m,)
+    A_r: np.ndarray | None = None  # (m, R) the ring corrections' columns (with rings)
 
 
 def _effect_map(R_cam_board: np.ndarray, t_cam_board: np.ndarray, centre_b: np.ndarray):
@@ -170,7 +173,9 @@ def _linearise(captures, T, camera, board, sigmas, solver) -> _Linear:
     return _Linear(jac.tocsr(), r, caps[: r.size], terms, Rb, tb)
 
 
-def _blocks(lin: _Linear, board: Board) -> list[_CaptureBlock]:
+def _blocks(lin: _Linear, board: Board, ring_cols=None) -> list[_CaptureBlock]:
+    """Per capture its rows split by parameter group; ``ring_cols`` (:func:`_ring_rows`):
+    the ring columns too."""
     Jw = lin.jacobian
     n = lin.R_cam_board.shape[0]
     centre_b = board.outer_corner_points().mean(axis=0)
@@ -189,51 +194,90 @@ def _blocks(lin: _Linear, board: Board) -> list[_CaptureBlock]:
         cos_view = abs(float(R[:, 2] @ centre)) / max(float(np.linalg.norm(centre)), 1e-9)
         a_v = D[:, 5] * (1.0 - cos_view)
         G = np.column_stack([A[:, -1], a_s, a_v])
-        out.append(_CaptureBlock(A[:, :6], A_b, G, D, lin.residuals[rows], lin.row_term[rows]))
+        blk = _CaptureBlock(A[:, :6], A_b, G, D, lin.residuals[rows], lin.row_term[rows])
+        if ring_cols is not None:  # the range column, split by ring (corners: by share)
+            blk.A_r = A[:, -1:] * ring_cols[k]
+        out.append(blk)
     return out
 
 
 @dataclass
 class Information:
-    """Additive per-capture terms of the predicted covariance (see the module docstring)."""
+    """Additive per-capture terms of the predicted covariance (see the module docstring).
 
-    S: np.ndarray  # (6, 6) information, board poses marginalised
-    UQU: np.ndarray  # (6, 6) sum_k u_k Q u_k^T
-    C: np.ndarray  # (6, 3) sum_k C_k: how the common terms move the estimate
+    Over the extrinsic's 6 parameters, then (with rings) one per ring of ``ring_ids``."""
+
+    S: np.ndarray  # (6 + R, 6 + R) information, board poses marginalised
+    UQU: np.ndarray  # (6 + R, 6 + R) sum_k u_k Q u_k^T
+    C: np.ndarray  # (6 + R, 3) sum_k C_k: how the common terms move the estimate
     n: int
+    ring_ids: tuple = ()  # (R,) the rings' ids (none: no ring unknowns)
+    ring_prior_m: float = 0.03  # the corrections' Gaussian prior (sigma, m)
+    ring_mean_sigma_m: float | None = None  # a prior on their mean too
 
     def __add__(self, other: Information) -> Information:
+        if self.ring_ids == other.ring_ids:
+            a, b = self, other
+        else:
+            ids = tuple(sorted(set(self.ring_ids) | set(other.ring_ids)))
+            a, b = (
+                Information(
+                    *embed_rings(i.S, i.UQU, i.C, i.ring_ids, ids),
+                    i.n,
+                    ids,
+                    i.ring_prior_m,
+                    i.ring_mean_sigma_m,
+                )
+                for i in (self, other)
+            )
+        ring = self if self.ring_ids else other
         return Information(
-            self.S + other.S, self.UQU + other.UQU, self.C + other.C, self.n + other.n
+            a.S + b.S,
+            a.UQU + b.UQU,
+            a.C + b.C,
+            a.n + b.n,
+            a.ring_ids,
+            ring.ring_prior_m,
+            ring.ring_mean_sigma_m,
         )
 
     def covariance(self, noise: NoiseModel) -> np.ndarray:
-        """(6, 6) predicted covariance of the extrinsic under ``noise``."""
-        w, V = np.linalg.eigh((self.S + self.S.T) / 2)
-        w = np.maximum(w, max(float(w.max()), 1.0) * 1e-14)
-        S_inv = (V / w) @ V.T
+        """(6, 6) predicted covariance of the extrinsic under ``noise`` (with rings: the
+        rings' priors added, the rings marginalised)."""
         floors = np.asarray(noise.common_std, dtype=np.float64)
         extra = self.UQU + (self.C * floors**2) @ self.C.T
         if noise.common is not None:  # the common terms as estimated (jointly: correlated)
             extra = extra + self.C @ noise.common @ self.C.T
+        if self.ring_ids:  # the rings' priors added, the rings marginalised
+            cov = ring_marginal_covariance(self.S, extra, self.ring_prior_m, self.ring_mean_sigma_m)
+            return (cov + cov.T) / 2 * noise.inflation
+        w, V = np.linalg.eigh((self.S + self.S.T) / 2)
+        w = np.maximum(w, max(float(w.max()), 1.0) * 1e-14)
+        S_inv = (V / w) @ V.T
         # S^-1 (S + extra) S^-1, written so that a direction no capture constrains keeps
         # its (huge) S^-1
         cov = (S_inv + S_inv @ extra @ S_inv) * noise.inflation
         return (cov + cov.T) / 2
 
 
-def _information(blocks: Sequence[_CaptureBlock], noise: NoiseModel) -> Information:
+def _information(
+    blocks: Sequence[_CaptureBlock], noise: NoiseModel, ring_ids: tuple = (), **prior
+) -> Information:
+    """The additive terms of ``blocks``; with ``ring_ids``, over the extrinsic and the rings
+    (the blocks' ``A_r``), ``prior``: ``ring_prior_m``, ``ring_mean_sigma_m``."""
     Q = np.diag(np.asarray(noise.effect_std, dtype=np.float64) ** 2)
-    S, UQU, C = np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, len(COMMON_NAMES)))
+    p = 6 + len(ring_ids)
+    S, UQU, C = np.zeros((p, p)), np.zeros((p, p)), np.zeros((p, len(COMMON_NAMES)))
     for b in blocks:
+        A_e = b.A_e if not ring_ids else np.hstack([b.A_e, b.A_r])
         H_bb = b.A_b.T @ b.A_b
-        H_eb = b.A_e.T @ b.A_b
+        H_eb = A_e.T @ b.A_b
         K = np.linalg.solve(H_bb + 1e-12 * np.eye(6), H_eb.T).T  # H_eb H_bb^-1
-        S += b.A_e.T @ b.A_e - K @ H_eb.T
-        u = b.A_e.T @ b.D - K @ (b.A_b.T @ b.D)
+        S += A_e.T @ A_e - K @ H_eb.T
+        u = A_e.T @ b.D - K @ (b.A_b.T @ b.D)
         UQU += u @ Q @ u.T
-        C += b.A_e.T @ b.G - K @ (b.A_b.T @ b.G)
-    return Information(S, UQU, C, len(blocks))
+        C += A_e.T @ b.G - K @ (b.A_b.T @ b.G)
+    return Information(S, UQU, C, len(blocks), tuple(int(r) for r in ring_ids), **prior)
 
 
 def capture_information(
@@ -243,14 +287,34 @@ def capture_information(
     board: Board,
     noise: NoiseModel,
     settings: PredictionSettings | None = None,
+    rings: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
+    ring_prior_m: float = 0.03,
+    ring_mean_sigma_m: float | None = None,
 ) -> Information:
     """The additive terms of ``captures`` (linearised at ``T_cam_lidar`` and their PnP board
-    poses, whitened by ``noise.sigmas``); sum them with ``+`` and call ``.covariance``."""
+    poses, whitened by ``noise.sigmas``); sum them with ``+`` and call ``.covariance``.
+
+    With ``rings`` (per capture: the ring id of every LiDAR board point and of every edge
+    point, :func:`.ring_corrections.board_rings`), the per-ring range corrections are
+    unknowns too, with the Gaussian prior ``ring_prior_m`` (sigma, m; ``ring_mean_sigma_m``:
+    on their mean too), as :func:`.joint.refine_joint` estimates them."""
     if not captures:
         return Information(np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, 3)), 0)
     s = settings or PredictionSettings()
+    if rings is not None and (len(rings) != len(captures) or not ring_prior_m > 0):
+        raise ConfigError(
+            f"capture_information: {len(rings)} ring arrays for {len(captures)} captures "
+            f"(expected one each) and ring_prior_m {ring_prior_m} (expected > 0)"
+        )
     lin = _linearise(captures, T_cam_lidar, camera, board, noise.sigmas, s.solver)
-    return _information(_blocks(lin, board), noise)
+    mp = s.solver.max_points_per_capture
+    ids, cols = np.zeros(0), None
+    if rings is not None:
+        ids, cols = ring_row_shares(lin.row_capture, lin.row_term, captures, rings, mp)
+    if ids.size == 0:  # no ring unknowns: the extrinsic's 6 only
+        return _information(_blocks(lin, board), noise)
+    prior = {"ring_prior_m": float(ring_prior_m), "ring_mean_sigma_m": ring_mean_sigma_m}
+    return _information(_blocks(lin, board, cols), noise, tuple(ids), **prior)
 
 
 def _ml_variance(est: np.ndarray, var: np.ndarray) -> float:
@@ -390,6 +454,9 @@ def predict_std(
     settings: PredictionSettings | None = None,
     noise: NoiseModel | None = None,
     extra: Sequence[CaptureFeatures] = (),
+    rings: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
+    ring_prior_m: float = 0.03,
+    ring_mean_sigma_m: float | None = None,
 ) -> PredictedStd:
     """Predicted 1-sigma of ``T_cam_lidar`` fitted to ``captures`` (+ ``extra``).
 
@@ -401,19 +468,25 @@ def predict_std(
             last few (captures, T, noise) seen).
         extra: hypothetical captures (features as they would be measured at ``T_cam_lidar``,
             zero residual): they add information under ``noise``.
+        rings: per capture of ``captures`` (ring of every board point, of every edge point):
+            the per-ring range corrections were estimated; their uncertainty (prior
+            ``ring_prior_m``, ``ring_mean_sigma_m``) is included (:func:`capture_information`).
     """
     s = settings or PredictionSettings()
     if not captures and not extra:
         raise ConfigError("predict_std: no captures")
     nm = noise if noise is not None else estimate_noise(captures, T_cam_lidar, camera, board, s)
     key = (tuple(id(c) for c in captures), np.asarray(T_cam_lidar).tobytes(), id(nm), id(camera))
+    key += (id(rings), ring_prior_m, ring_mean_sigma_m)
     hit = _CACHE.get(key)
     if hit is None:  # the entry holds the objects, so their ids stay theirs
+        ring_args = (rings, ring_prior_m, ring_mean_sigma_m)
         hit = (
             list(captures),
             nm,
             camera,
-            capture_information(captures, T_cam_lidar, camera, board, nm, s),
+            capture_information(captures, T_cam_lidar, camera, board, nm, s, *ring_args),
+            rings,
         )
         _CACHE[key] = hit
         while len(_CACHE) > 4:

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from synthetic_features import BOARD, CAMERA, T_TRUE, make_captures
+from synthetic_features import BOARD, CAMERA, T_TRUE, make_captures, ring_ids
 
 from lidarcam.calibration.features import CaptureFeatures
 from lidarcam.calibration.predicted import PredictedStd, estimate_noise, predict_std
@@ -59,6 +59,28 @@ def test_extra_captures_add_information_cheaply(captures, noise):
     # the same as if they were measured (zero residual: the noise model is given)
     full = predict_std(captures[:9], T_TRUE, CAMERA, BOARD, noise=noise)
     assert np.allclose(more.covariance, full.covariance, rtol=1e-6, atol=1e-12)
+
+
+def test_ring_unknowns_add_their_uncertainty(captures, noise):
+    """Per-ring range corrections estimated: each ring's correction is one more unknown
+    (prior ring_prior_m), marginalised: with no common range offset in the data the
+    predicted std grows (the looser the prior, the more); a prior that pins them gives
+    back the std without rings."""
+    caps = captures[:6]
+    rings = [ring_ids(c) for c in caps]
+    base = predict_std(caps, T_TRUE, CAMERA, BOARD, noise=noise)
+    with_r = predict_std(caps, T_TRUE, CAMERA, BOARD, noise=noise, rings=rings)
+    loose = predict_std(caps, T_TRUE, CAMERA, BOARD, noise=noise, rings=rings, ring_prior_m=0.3)
+    pinned = predict_std(caps, T_TRUE, CAMERA, BOARD, noise=noise, rings=rings, ring_prior_m=1e-7)
+    sd = [np.sqrt(np.diag(p.covariance)) for p in (base, with_r, loose, pinned)]
+    assert (sd[1] >= 0.999 * sd[0]).all() and (sd[1] > 1.05 * sd[0]).any()
+    assert (sd[2] >= 0.999 * sd[1]).all()
+    assert np.allclose(sd[3], sd[0], rtol=1e-3)
+    # a hypothetical capture (no rings) adds to the ring terms
+    more = predict_std(caps, T_TRUE, CAMERA, BOARD, noise=noise, rings=rings, extra=captures[6:9])
+    assert (more.translation_m < with_r.translation_m).all()
+    with pytest.raises(ConfigError, match="capture_information: 2 ring arrays for 6 captures"):
+        predict_std(caps, T_TRUE, CAMERA, BOARD, noise=noise, rings=rings[:2])
 
 
 def _no_corners(c: CaptureFeatures) -> CaptureFeatures:

@@ -111,6 +111,8 @@ _WHERE = {
     "ScanPattern": "plan_features",
     "plan_from_canonical": "plan_features",
     "pose_hint": "plan_features",
+    "detection_weight": "plan_features",
+    "discounted": "plan_features",
     "scan_pattern": "plan_features",
     "synthesize_capture": "plan_features",
     "write_plan": "plan_figures",

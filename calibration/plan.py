@@ -11,10 +11,10 @@ For each candidate the features are synthesized exactly at the current estimate
 (:func:`synthesize_capture`): the image corners by projecting the board's inner corners, the
 LiDAR board points by intersecting the rings with the board rectangle, edge points at the
 ring ends (:func:`.ring_edges.ring_edge_points`, as the LiDAR side finds them), corners at
-the board's corners. The predictor then sees each candidate as a real capture. Greedy
-selection (:func:`plan_next_poses`): each step adds the candidate that most reduces the worst
-predicted axis, normalised by its target (translation ``target_translation_m``, rotation
-``target_rotation_deg``), given the poses already chosen.
+the board's corners. The predictor sees each candidate as a real capture, its information
+discounted for a board few rings cross (exact synthesized points overstate what a real
+detection gives there). Greedy (:func:`plan_next_poses`): each step adds the candidate that
+most reduces the worst predicted axis over its target, given the poses already chosen.
 
 Plan board frame (``PlannedPose.T_cam_board``): origin at the centre of the physical board
 (``board_size_m``), x along its width (the ``inner_corners[0]`` direction), y along its
@@ -43,6 +43,8 @@ from .plan_features import (
     ScanPattern,
     board_outline,
     canonical_from_plan,
+    detection_weight,
+    discounted,
     elevation_azimuth,
     facing_rotation,
     pose_hint,
@@ -80,6 +82,9 @@ class PlanSettings:
         min_separation_deg, min_separation_m: two proposed poses differ by at least this
             angle between their normals or this distance between their centres (a pose
             proposed twice tells the user nothing new to do).
+        reliable_rings, reliable_ring_points, weight_power: a candidate's information is
+            discounted when fewer rings (or returns per ring) cross it
+            (:func:`.plan_features.detection_weight`; weight_power 0: no discount).
     """
 
     n_poses: int = 3
@@ -96,6 +101,9 @@ class PlanSettings:
     tie_tolerance: float = 0.05
     min_separation_deg: float = 10.0
     min_separation_m: float = 0.3
+    reliable_rings: int = 8
+    reliable_ring_points: int = 10
+    weight_power: float = 2.0
     seed: int = 0
 
     def __post_init__(self):
@@ -112,6 +120,8 @@ class PlanSettings:
             raise ConfigError("plan: target_translation_m and target_rotation_deg must be > 0")
         if self.max_candidates < 1 or self.image_margin_px < 0:
             raise ConfigError("plan: max_candidates must be >= 1 and image_margin_px >= 0")
+        if min(self.reliable_rings, self.reliable_ring_points) < 1 or self.weight_power < 0:
+            raise ConfigError("plan: reliable_rings/_ring_points must be >= 1, weight_power >= 0")
 
 
 # ---------------------------------------------------------------- candidates
@@ -384,7 +394,9 @@ def plan_next_poses(
     if noise is None:
         noise = estimate_noise(captures, T_cam_lidar, camera, board, prediction, sigmas)
     base = capture_information(captures, T_cam_lidar, camera, board, noise, prediction)
+    rel = (s.reliable_rings, s.reliable_ring_points, s.weight_power)
     infos = [capture_information([f], T_cam_lidar, camera, board, noise, prediction) for f in feats]
+    infos = [discounted(i, detection_weight(f, *rel)) for i, f in zip(infos, feats)]
 
     def std_of(info) -> tuple[np.ndarray, np.ndarray]:
         p = PredictedStd.from_covariance(info.covariance(noise))

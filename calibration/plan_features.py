@@ -23,6 +23,7 @@ from lidarcam.errors import DataError
 from lidarcam.geometry import invert_transform, make_transform, transform_points
 
 from .features import CaptureFeatures, ImageBoard, LidarBoard
+from .predicted import Information
 from .ring_edges import ring_edge_points
 
 log = logging.getLogger(__name__)
@@ -283,6 +284,31 @@ def synthesize_capture(
         size_m=tuple(float(v) for v in board.board_size_m),
     )
     return CaptureFeatures(capture_id, image, lidar)
+
+
+def detection_weight(
+    features: CaptureFeatures, reliable_rings: int, reliable_ring_points: int, power: float
+) -> float:
+    """In (0, 1]: how much of a synthesized capture's predicted information a real capture
+    of that pose is expected to give: ``(min(1, rings / reliable_rings) * min(1, returns per
+    ring / reliable_ring_points)) ** power``. A board crossed by few rings (far, small, or
+    between sparse rings) gives a plane and ring ends found less reliably than the exact
+    synthesized points suggest; 1 for a board the LiDAR sees well
+    (:class:`.plan.PlanSettings` holds the defaults)."""
+    lidar = features.lidar
+    n_rings = int(lidar.n_rings) if lidar is not None else 0
+    if n_rings < 1:
+        return 1e-6
+    per_ring = len(lidar.points) / n_rings
+    w = min(1.0, n_rings / reliable_rings) * min(1.0, per_ring / reliable_ring_points)
+    return float(max(w, 1e-6) ** power)
+
+
+def discounted(info: Information, weight: float) -> Information:
+    """``info`` (:class:`.predicted.Information`) as if its measurement noise were
+    ``1 / sqrt(weight)`` times larger: the information and the common terms' effect scale by
+    ``weight``, the per-capture offset term by ``weight ** 2``."""
+    return Information(info.S * weight, info.UQU * weight**2, info.C * weight, info.n)
 
 
 def facing_rotation(direction_cam: np.ndarray) -> np.ndarray:

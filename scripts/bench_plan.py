@@ -38,7 +38,9 @@ def calibrate_outcomes(outcomes, camera, board, settings):
     return result, good, None
 
 
-def run_seed(seed: int, n_random: int, n_planned: int, noise_m: float, log) -> dict:
+def run_seed(
+    seed: int, n_random: int, n_planned: int, noise_m: float, log, plan_overrides=None
+) -> dict:
     from lidarcam.calibration import (
         CalibrationSettings,
         PlanSettings,
@@ -89,7 +91,7 @@ def run_seed(seed: int, n_random: int, n_planned: int, noise_m: float, log) -> d
         sim.camera,
         sim.board,
         scan_pattern([o.cloud for o in rand[:3]]),
-        PlanSettings(n_poses=n_planned),
+        PlanSettings(n_poses=n_planned, **(plan_overrides or {})),
         None,
         res3.sigmas,
     )
@@ -192,15 +194,27 @@ def main(argv=None) -> int:
     ap.add_argument("--n-planned", type=int, default=9)
     ap.add_argument("--noise-m", type=float, default=0.02)
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_plan"))
+    ap.add_argument(
+        "--weight-power",
+        type=float,
+        default=None,
+        help="PlanSettings.weight_power (0: no detection weight; default: the library's)",
+    )
+    ap.add_argument("--reliable-rings", type=int, default=None, help="PlanSettings.reliable_rings")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     log = logging.getLogger("bench_plan")
     log.setLevel(logging.INFO)
     args.out.mkdir(parents=True, exist_ok=True)
+    overrides = {
+        k: v
+        for k, v in (("weight_power", args.weight_power), ("reliable_rings", args.reliable_rings))
+        if v is not None
+    }
     runs = []
     failed = []
     for seed in args.seeds:
-        r = run_seed(seed, args.n_random, args.n_planned, args.noise_m, log)
+        r = run_seed(seed, args.n_random, args.n_planned, args.noise_m, log, overrides)
         if "start_failed" in r:
             failed.append(r)
             print(f"seed {seed}: not counted: 3 random captures: {r['start_failed']}", flush=True)

@@ -18,6 +18,7 @@ from lidarcam.calibration.plan import (
 from lidarcam.calibration.plan_features import (
     ScanPattern,
     canonical_from_plan,
+    detection_weight,
     plan_from_canonical,
     pose_hint,
     ring_counts,
@@ -169,6 +170,27 @@ def test_scan_pattern_from_ring_field_and_histogram():
         scan_pattern([PointCloud(np.zeros((5, 3)))])
 
 
+def test_detection_weight_discounts_boards_few_rings_cross():
+    """A near board crossed by many rings keeps its information; the same board farther
+    away, crossed by fewer rings, is discounted, the more the farther."""
+
+    s = PlanSettings()
+
+    def weight(z, power=s.weight_power):
+        cap = synthesize_capture(
+            "c", canonical_from_plan(facing(0, 0, z), BOARD), T_CAM_LIDAR, CAMERA, BOARD, SCAN
+        )
+        return cap.lidar.n_rings, detection_weight(
+            cap, s.reliable_rings, s.reliable_ring_points, power
+        )
+
+    (r_near, w_near), (r_mid, w_mid), (r_far, w_far) = weight(1.5), weight(4.0), weight(8.0)
+    assert r_near >= s.reliable_rings and w_near == 1.0
+    assert r_far < r_mid < r_near and w_far < w_mid < 1.0
+    assert w_far == pytest.approx((r_far / s.reliable_rings) ** s.weight_power)
+    assert weight(8.0, power=0.0)[1] == 1.0
+
+
 def test_validation():
     with pytest.raises(ConfigError, match="range_m must be"):
         PlanSettings(range_m=(3.0, 2.0))
@@ -176,6 +198,8 @@ def test_validation():
         PlanSettings(max_tilt_deg=90.0)
     with pytest.raises(ConfigError, match="n_poses must be"):
         PlanSettings(n_poses=0)
+    with pytest.raises(ConfigError, match="reliable_rings/_ring_points must be"):
+        PlanSettings(reliable_rings=0)
     cap = synthesize_capture(
         "c", canonical_from_plan(facing(0, 0, 3), BOARD), T_CAM_LIDAR, CAMERA, BOARD, SCAN
     )

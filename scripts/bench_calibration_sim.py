@@ -29,8 +29,8 @@ import numpy as np
 from lidarcam.calibration import (
     CalibrationSettings,
     CaptureOutcome,
+    image_side,
     lidar_outcomes,
-    process_arrays,
     solve_extrinsic,
     solve_outcomes,
     solve_planes_reference,
@@ -120,7 +120,7 @@ def run_case(
     return rows
 
 
-def image_side(seed: int, camera: str, settings, distance_m=(2.0, 6.0)):
+def seed_image_sides(seed: int, camera: str, settings, distance_m=(2.0, 6.0)):
     """Render and detect the 40 images of a seed once (shared by every LiDAR and noise)."""
     sim = Simulation.prepare(
         SimSettings(
@@ -136,25 +136,11 @@ def image_side(seed: int, camera: str, settings, distance_m=(2.0, 6.0)):
     out = []
     for i in range(max(POSES)):
         cap = sim.capture(i)
-        o = process_arrays(
-            cap.name,
-            cap.image,
-            cap.cloud,
-            sim.camera,
-            sim.board,
-            CalibrationSettings(guide_lidar=False),
-            None,
+        # only the image side; the LiDAR side is redone per model and noise
+        ib, reason = image_side(
+            cap.image, sim.camera, sim.board, CalibrationSettings(guide_lidar=False), cap.name
         )
-        # keep only the image side; the LiDAR side is redone per model and noise
-        out.append(
-            CaptureOutcome(
-                cap.name,
-                None,
-                None,
-                reason=o.reason if o.image_board is None else None,
-                image_board=o.image_board,
-            )
-        )
+        out.append(CaptureOutcome(cap.name, None, None, reason=reason, image_board=ib))
     return out
 
 
@@ -277,7 +263,7 @@ def main() -> int:
             noises = pinhole_noises if camera == "pinhole" else fisheye_noises
             if not noises:
                 continue
-            images = image_side(seed, camera, settings, distance)
+            images = seed_image_sides(seed, camera, settings, distance)
             n_img = sum(o.image_board is not None for o in images)
             log.info(
                 "seed %d %s: %d/%d images with a board (%.0f s)",

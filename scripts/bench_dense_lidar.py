@@ -45,8 +45,8 @@ import numpy as np
 from lidarcam.calibration import (
     CalibrationSettings,
     CaptureOutcome,
+    image_side,
     lidar_outcomes,
-    process_arrays,
     solve_extrinsic,
     solve_outcomes,
     solve_planes_reference,
@@ -93,16 +93,10 @@ def image_sides(seed, camera, n_poses, cache: Path | None):
     out = []
     for i in range(n_poses):
         cap = sim.capture(i)
-        o = process_arrays(
-            cap.name,
-            cap.image,
-            cap.cloud,
-            sim.camera,
-            sim.board,
-            CalibrationSettings(guide_lidar=False),
-            None,
+        ib, reason = image_side(
+            cap.image, sim.camera, sim.board, CalibrationSettings(guide_lidar=False), cap.name
         )
-        out.append((cap.name, o.image_board, o.reason if o.image_board is None else None))
+        out.append((cap.name, ib, reason))
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(pickle.dumps(out))

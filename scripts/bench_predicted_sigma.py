@@ -35,8 +35,8 @@ from lidarcam.calibration import (
     CalibrationSettings,
     CaptureOutcome,
     extrinsic_uncertainty,
+    image_side,
     lidar_outcomes,
-    process_arrays,
     solve_extrinsic,
     solve_outcomes,
 )
@@ -72,16 +72,8 @@ def image_sides(seed: int, camera: str, settings) -> list[CaptureOutcome]:
     out = []
     for i in range(max(POSES)):
         cap = sim.capture(i)
-        o = process_arrays(cap.name, cap.image, cap.cloud, sim.camera, sim.board, settings, None)
-        out.append(
-            CaptureOutcome(
-                cap.name,
-                None,
-                None,
-                reason=o.reason if o.image_board is None else None,
-                image_board=o.image_board,
-            )
-        )
+        ib, reason = image_side(cap.image, sim.camera, sim.board, settings, cap.name)
+        out.append(CaptureOutcome(cap.name, None, None, reason=reason, image_board=ib))
     return out
 
 

@@ -66,28 +66,49 @@ def detect_lidar_side(
     from .lidar_board import LidarBoardSettings, detect_lidar_board
 
     base = settings.lidar if settings.lidar is not None else LidarBoardSettings()
-    if T_lidar_cam_guess is not None:
-        centre = transform_points(T_lidar_cam_guess, image_board.center_cam[None])[0]
-        r = 0.5 * float(np.hypot(*board.board_size_m)) + settings.guide_margin_m
-        guided = replace(base, region_lidar=(tuple(centre - r), tuple(centre + r)))
-        try:
-            return call_detector(
-                detect_lidar_board,
-                cloud,
-                board,
-                guided,
-                source=source,
-                board_hint_lidar=centre,
-                T_lidar_cam_hint=T_lidar_cam_guess,
-            )
-        except CaptureRejected as exc:
-            if not fallback:
-                raise CaptureRejected(
-                    f"no board where the image and the extrinsic put it ({exc.reason})"
-                ) from exc
-            log.debug(
-                "%s: guided LiDAR detection failed (%s), trying the whole sweep", source, exc.reason
-            )
+    if T_lidar_cam_guess is None:
+        return call_detector(detect_lidar_board, cloud, board, base, source=source)
+    centre = transform_points(T_lidar_cam_guess, image_board.center_cam[None])[0]
+    return detect_lidar_near(
+        cloud, board, base, centre, T_lidar_cam_guess, settings.guide_margin_m, source, fallback
+    )
+
+
+def detect_lidar_near(
+    cloud,
+    board: Board,
+    base,
+    centre_lidar: np.ndarray,
+    T_lidar_cam: np.ndarray,
+    margin_m: float,
+    source: str,
+    fallback: bool = True,
+):
+    """LiDAR board detection inside a box ``margin_m`` wider than the board around
+    ``centre_lidar`` (where the image and an extrinsic put the board), then, with
+    ``fallback``, on the whole sweep when that fails; ``base``: the LidarBoardSettings."""
+    from .lidar_board import detect_lidar_board
+
+    r = 0.5 * float(np.hypot(*board.board_size_m)) + margin_m
+    guided = replace(base, region_lidar=(tuple(centre_lidar - r), tuple(centre_lidar + r)))
+    try:
+        return call_detector(
+            detect_lidar_board,
+            cloud,
+            board,
+            guided,
+            source=source,
+            board_hint_lidar=centre_lidar,
+            T_lidar_cam_hint=T_lidar_cam,
+        )
+    except CaptureRejected as exc:
+        if not fallback:
+            raise CaptureRejected(
+                f"no board where the image and the extrinsic put it ({exc.reason})"
+            ) from exc
+        log.debug(
+            "%s: guided LiDAR detection failed (%s), trying the whole sweep", source, exc.reason
+        )
     return call_detector(detect_lidar_board, cloud, board, base, source=source)
 
 

@@ -17,7 +17,7 @@ found in none of the sweeps is skipped ("board not found in the LiDAR: ...").
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,9 +26,11 @@ from lidarcam.camera import CameraModel
 from lidarcam.errors import DataError
 from lidarcam.geometry import invert_transform, transform_points
 
-from .features import CaptureRejected, LidarBoard
+from .features import LidarBoard
 
 log = logging.getLogger(__name__)
+
+GUIDE_MARGIN_M = 0.4  # around the guided board: as CalibrationSettings.guide_margin_m
 
 __all__ = ["BoardCheck", "board_plane_change", "lidar_board_guide"]
 
@@ -96,31 +98,23 @@ class BoardCheck:
         return cls(roles, **kw)
 
     def _detect(self, cloud, role: str) -> None:
+        from .extraction import detect_lidar_near
         from .lidar_board import detect_lidar_board
 
-        hint, settings, T_lidar_cam = None, self.settings, None
         ref = self.found.get("first") or next(iter(self.found.values()), None)
-        if ref is not None:
-            hint = ref
-        elif self.guide_centre_lidar is not None:
-            hint = self.guide_centre_lidar
-            T_lidar_cam = invert_transform(self.T_cam_lidar)
-            r = 0.5 * float(np.hypot(*self.board.board_size_m)) + 0.4
-            c = self.guide_centre_lidar
-            settings = replace(settings, region_lidar=(tuple(c - r), tuple(c + r)))
         try:
-            try:
-                found = detect_lidar_board(
+            if ref is None and self.guide_centre_lidar is not None:
+                found = detect_lidar_near(
                     cloud,
                     self.board,
-                    settings,
-                    T_lidar_cam_hint=T_lidar_cam,
-                    board_hint_lidar=hint,
+                    self.settings,
+                    self.guide_centre_lidar,
+                    invert_transform(self.T_cam_lidar),
+                    GUIDE_MARGIN_M,
+                    "",  # the cloud names itself, as in the unguided detection
                 )
-            except CaptureRejected:
-                if settings is self.settings:
-                    raise
-                found = detect_lidar_board(cloud, self.board, self.settings)  # whole sweep
+            else:
+                found = detect_lidar_board(cloud, self.board, self.settings, board_hint_lidar=ref)
             self.found[role] = found
         except DataError as exc:  # CaptureRejected is one
             self.failed[role] = getattr(exc, "reason", str(exc))

@@ -233,13 +233,13 @@ def _checked_transform(value, name: str):
         raise ConfigError(f"{name}: expected a 4x4 matrix of numbers ({exc})") from exc
     if T.shape != (4, 4) or not np.isfinite(T).all():
         raise ConfigError(f"{name}: expected a finite 4x4 matrix, got shape {T.shape}")
-    R = T[:3, :3]
-    if (
-        not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9)
-        or not np.allclose(R @ R.T, np.eye(3), atol=1e-4)
-        or np.linalg.det(R) < 0
-    ):
-        raise ConfigError(
-            f"{name}: not a rigid transform (rotation not orthonormal, or last row not 0 0 0 1)"
-        )
+    from lidarcam.errors import DataError
+    from lidarcam.geometry import check_rotation
+
+    if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
+        raise ConfigError(f"{name}: not a rigid transform (last row {T[3].tolist()}, not 0 0 0 1)")
+    try:
+        check_rotation(T[:3, :3], "its 3x3 block", tol=1e-4)
+    except DataError as exc:
+        raise ConfigError(f"{name}: not a rigid transform ({exc})") from exc
     return T

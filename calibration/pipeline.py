@@ -37,7 +37,7 @@ from .extraction import (
 )
 from .extrinsic import ExtrinsicResult, solve_extrinsic
 from .predicted import METHOD as PREDICTED
-from .predicted import estimate_noise, predict_std
+from .predicted import NoiseModel, estimate_noise, predict_std
 from .report import CalibrationReport, capture_rows, ring_corrections_document, write_report
 from .ring_corrections import board_rings, estimate_ring_corrections, has_rings, ring_gate
 from .settings import CalibrationSettings
@@ -58,6 +58,7 @@ class CalibrationResult:
     extrinsic: ExtrinsicResult
     outcomes: list[CaptureOutcome]
     outputs: list[Path]
+    noise_model: NoiseModel | None = None  # the predicted accuracy's (report.json noise_model)
 
 
 def solve_outcomes(
@@ -262,7 +263,9 @@ def calibrate(
     report = report.with_timing(timing)
     if out_dir is not None:
         outputs.insert(0, write_report(out_dir / "report.json", report))
-    return CalibrationResult(result.T_cam_lidar, pred.covariance, report, result, outcomes, outputs)
+    return CalibrationResult(
+        result.T_cam_lidar, pred.covariance, report, result, outcomes, outputs, noise
+    )
 
 
 def _prediction(used, result: ExtrinsicResult, camera, board, settings, outcomes=None):

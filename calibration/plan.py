@@ -461,6 +461,7 @@ def plan_from_result(
         settings,
         prediction,
         result.extrinsic.sigmas,
+        noise=result.noise_model,  # the calibration's own: not estimated again
     )
     image = None
     if used and used[0].image_path is not None:

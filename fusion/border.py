@@ -22,38 +22,6 @@ def border_sides(box, camera: CameraModel) -> tuple[bool, bool]:
     return bool(box[0] <= BORDER_PX), bool(box[2] >= camera.width - BORDER_PX)
 
 
-def beyond_border_points(
-    pts: np.ndarray,
-    T_cam_lidar: np.ndarray,
-    camera: CameraModel,
-    min_depth_m: float,
-    rows: tuple[float, float] | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The (N, 3) LiDAR points in front of a distortion-free pinhole camera that project left
-    or right of the image, within its rows (or within ``rows``: (v_min, v_max) pixels).
-
-    Returns:
-        (uv (M, 2) float64 pixels, index (M,) int64 into ``pts``); empty for other camera
-        models (their distortion is not defined past the image).
-    """
-    if camera.model != "pinhole" or camera.D.any():
-        return np.zeros((0, 2)), np.zeros(0, np.int64)
-    x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))  # float32 stays float32
-    T = T_cam_lidar.astype(pts.dtype)
-    r0, r1, r2 = T[0], T[1], T[2]
-    zc = x * r2[0] + y * r2[1] + z * r2[2] + r2[3]
-    front = np.flatnonzero(zc > min_depth_m)
-    x, y, z, zc = x[front], y[front], z[front], zc[front]
-    xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
-    yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
-    K = camera.K
-    u = (K[0, 0] * xc + K[0, 1] * yc) / zc + K[0, 2]
-    v = K[1, 1] * yc / zc + K[1, 2]
-    v_lo, v_hi = (0.0, camera.height) if rows is None else rows
-    ok = ((u < 0) | (u >= camera.width)) & (v >= max(v_lo, 0.0)) & (v <= min(v_hi, camera.height))
-    return np.stack([u[ok], v[ok]], axis=1).astype(np.float64), front[ok].astype(np.int64)
-
-
 def extend_past_border(
     object_ref: np.ndarray,
     beyond_ref: np.ndarray,

@@ -85,8 +85,8 @@ def project_with_beyond(
 
     Returns:
         (projection, uv (M, 2) float64 pixels, index (M,) int64 into ``pts``) — the last two
-        the same as :func:`lidarcam.fusion.border.beyond_border_points` gives (u and v by a
-        division by depth, as there); empty for other camera models.
+        with u and v as ``(K @ p) / z`` (a division by depth); empty for other camera models
+        (their distortion is not defined past the image).
     """
     return _project(pts, T_cam_lidar, camera, min_depth_m, rows)
 
@@ -156,7 +156,7 @@ def _beyond(x, y, z, xc, zc, u, r1, front, camera, rows):
     xc, zc = np.take(xc, near), np.take(zc, near)
     u_b = (K[0, 0] * xc + K[0, 1] * yc) / zc + K[0, 2]
     v_b = K[1, 1] * yc / zc + K[1, 2]
-    # ... then exactly the test of beyond_border_points.
+    # ... then exactly the test on the divided u and v.
     v_lo, v_hi = rows
     ok = (
         ((u_b < 0) | (u_b >= camera.width))

@@ -5,11 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from lidarcam.camera import CameraModel
-from lidarcam.fusion.border import (
-    beyond_border_points,
-    border_sides,
-    extend_past_border,
-)
+from lidarcam.fusion.border import border_sides, extend_past_border
 from lidarcam.projection import project_with_beyond
 
 CAMERA = CameraModel.pinhole([[500, 0, 320], [0, 500, 240], [0, 0, 1]], 640, 480)
@@ -33,11 +29,12 @@ def test_points_past_the_border_in_front_only():
             [-10.0, 20.0, 5.0],  # left, but below the image rows
         ]
     )
-    uv, index = beyond_border_points(points, np.eye(4), CAMERA, 0.1)
+    rows = (0.0, float(CAMERA.height))
+    _, uv, index = project_with_beyond(points, np.eye(4), CAMERA, 0.1, rows)
     assert index.tolist() == [1, 2]
     assert uv[0, 0] < 0 and uv[1, 0] >= CAMERA.width
     distorted = CameraModel.pinhole(CAMERA.K, 640, 480, D=[0.01, 0, 0, 0, 0])
-    assert beyond_border_points(points, np.eye(4), distorted, 0.1)[1].size == 0
+    assert project_with_beyond(points, np.eye(4), distorted, 0.1, rows)[2].size == 0
 
 
 def test_extend_past_border_takes_the_same_object_only():
@@ -70,12 +67,47 @@ def test_extend_past_border_takes_the_same_object_only():
 
 def test_the_projection_pass_finds_the_same_points_past_the_border(rng):
     """fuse_boxes takes the points past the border from the projection's pass
-    (project_with_beyond): exactly the points and pixels of beyond_border_points."""
+    (project_with_beyond): exactly the points and pixels of a direct computation
+    (beyond_border_reference: (K @ p) / z of every point in front)."""
     points = np.column_stack(
         [rng.uniform(-20, 20, 4000), rng.uniform(-3, 3, 4000), rng.uniform(-5, 40, 4000)]
     ).astype(np.float32)
     for rows in ((0.0, 480.0), (120.0, 200.0), (-50.0, 90.0)):
-        expected_uv, expected_index = beyond_border_points(points, np.eye(4), CAMERA, 0.1, rows)
+        expected_uv, expected_index = beyond_border_reference(points, np.eye(4), CAMERA, 0.1, rows)
         _, uv, index = project_with_beyond(points, np.eye(4), CAMERA, 0.1, rows)
         assert expected_index.size > 0
         assert np.array_equal(index, expected_index) and np.array_equal(uv, expected_uv)
+
+
+def beyond_border_reference(
+    pts: np.ndarray,
+    T_cam_lidar: np.ndarray,
+    camera: CameraModel,
+    min_depth_m: float,
+    rows: tuple[float, float] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The reference for project_with_beyond (fusion's own implementation until it moved
+    into the projection pass): the (N, 3) LiDAR points in front of a distortion-free
+    pinhole camera that project left or right of the image, within its rows (or within
+    ``rows``: (v_min, v_max) pixels).
+
+    Returns:
+        (uv (M, 2) float64 pixels, index (M,) int64 into ``pts``); empty for other camera
+        models (their distortion is not defined past the image).
+    """
+    if camera.model != "pinhole" or camera.D.any():
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))  # float32 stays float32
+    T = T_cam_lidar.astype(pts.dtype)
+    r0, r1, r2 = T[0], T[1], T[2]
+    zc = x * r2[0] + y * r2[1] + z * r2[2] + r2[3]
+    front = np.flatnonzero(zc > min_depth_m)
+    x, y, z, zc = x[front], y[front], z[front], zc[front]
+    xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
+    yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
+    K = camera.K
+    u = (K[0, 0] * xc + K[0, 1] * yc) / zc + K[0, 2]
+    v = K[1, 1] * yc / zc + K[1, 2]
+    v_lo, v_hi = (0.0, camera.height) if rows is None else rows
+    ok = ((u < 0) | (u >= camera.width)) & (v >= max(v_lo, 0.0)) & (v <= min(v_hi, camera.height))
+    return np.stack([u[ok], v[ok]], axis=1).astype(np.float64), front[ok].astype(np.int64)

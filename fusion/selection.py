@@ -43,7 +43,7 @@ class Selection(NamedTuple):
 
 
 EMPTY = Selection(np.zeros(0, np.int64))
-Frustum = tuple  # (idx, in_box, pts, ranges, labels, uv): see box_frustum
+Frustum = tuple  # (idx, in_box, pts, ranges, labels, uv, by_label, stats): see box_frustum
 
 
 def box_frustum(
@@ -66,14 +66,23 @@ def box_frustum(
         inside: ``inside(idx, box, shrink) -> (K,) bool``, the points in the (shrunk) box.
         settings: for ``shrink``.
     Returns:
-        ``(idx, in_box, pts, ranges, labels, uv)`` of the K points, or None when none of them
-        lies in the box itself.
+        ``(idx, in_box, pts, ranges, labels, uv, by_label, stats)`` of the K points, or None
+        when none of them lies in the box itself; ``by_label`` are the positions of the points
+        in the box ordered by cluster label (then position), ``stats`` the (K, 4) x, z, u, v
+        per point that :func:`choose_cluster` takes per cluster (the frustum is scored again
+        each time a nearer box takes points from it: what does not depend on the free points
+        is computed once, here).
     """
     in_box = inside(idx, box, settings.shrink)
     if not in_box.any():
         return None
     pts = take_rows(P, idx)
-    return idx, in_box, pts, row_norms(pts), np.take(labels, idx), take_rows(uv, idx)
+    lab = np.take(labels, idx)
+    fuv = take_rows(uv, idx)
+    in_pos = np.flatnonzero(in_box)
+    by_label = in_pos[np.argsort(np.take(lab, in_pos), kind="stable")]
+    stats = np.stack([pts[:, 0], pts[:, 2], fuv[:, 0], fuv[:, 1]], axis=1)
+    return idx, in_box, pts, row_norms(pts), lab, fuv, by_label, stats
 
 
 def assign_clusters(
@@ -193,26 +202,22 @@ def choose_cluster(
     empty = EMPTY
     if frustum is None:
         return empty
-    idx, in_box, pts, ranges, labels, uv_box = frustum
+    idx, in_box, pts, ranges, labels, uv_box, by_label, stats = frustum
     free = ~owned[idx]
-    inside = np.flatnonzero(in_box & free)  # positions in the frustum
-    if inside.size == 0:
+    # The free points in the box grouped by cluster (the frustum's order by label, filtered),
+    # then per-cluster statistics by reduceat.
+    members_all = by_label[np.take(free, by_label)]  # positions in the frustum
+    if members_all.size == 0:
         return empty
     n_all = np.bincount(labels[free])
-    # Group the in-box points by cluster: one sort, then per-cluster statistics by reduceat.
-    lab_in = labels[inside]
-    order = np.argsort(lab_in, kind="stable")
-    members_all = inside[order]
-    sorted_lab = lab_in[order]
-    starts = np.concatenate(([0], np.flatnonzero(sorted_lab[1:] != sorted_lab[:-1]) + 1))
-    counts = np.diff(np.append(starts, sorted_lab.size))
+    sorted_lab = np.take(labels, members_all)
+    starts = np.flatnonzero(np.diff(sorted_lab, prepend=sorted_lab[0] - 1))
+    counts = np.diff(starts, append=sorted_lab.size)
     top = np.argsort(-counts, kind="stable")[:6]
-    g = take_rows(pts, members_all)
-    guv = take_rows(uv_box, members_all)
-    stats = np.stack([g[:, 0], g[:, 2], guv[:, 0], guv[:, 1]], axis=1)
-    lo = np.minimum.reduceat(stats, starts, axis=0)[top]
-    hi = np.maximum.reduceat(stats, starts, axis=0)[top]
-    z_mean = (np.add.reduceat(g[:, 2], starts) / counts)[top]
+    g = take_rows(stats, members_all)
+    lo = np.minimum.reduceat(g, starts, axis=0)[top]
+    hi = np.maximum.reduceat(g, starts, axis=0)[top]
+    z_mean = (np.add.reduceat(g[:, 1], starts) / counts)[top]
     extent = (hi[:, 0] - lo[:, 0]) + (hi[:, 1] - lo[:, 1])
     prior = class_prior(label)
     box_w, box_h = box[2] - box[0], box[3] - box[1]

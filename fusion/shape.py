@@ -8,6 +8,8 @@ is the near side of the object.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from lidarcam.fusion.priors import ClassPrior
@@ -35,26 +37,32 @@ def ground_basis(up: np.ndarray) -> np.ndarray:
     return np.stack([e_a, np.cross(up, e_a), up])
 
 
-def _closeness(q: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Closeness criterion (Zhang et al. 2017) of (N, 2) points for each heading."""
-    cos, sin = np.cos(angles), np.sin(angles)
-    c1 = q[:, :1] * cos + q[:, 1:2] * sin
-    c2 = -q[:, :1] * sin + q[:, 1:2] * cos
-    d1 = np.minimum(c1.max(axis=0) - c1, c1 - c1.min(axis=0))
-    d2 = np.minimum(c2.max(axis=0) - c2, c2 - c2.min(axis=0))
-    return (1.0 / np.maximum(np.minimum(d1, d2), 0.05)).sum(axis=0)
+def _closeness(q0: np.ndarray, q1: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """Closeness criterion (Zhang et al. 2017) of ground-plane points (x ``q0``, y ``q1``, each
+    (N,) contiguous) for each heading (K,) given by its ``cos`` and ``sin``; (K, N) arrays so
+    that every reduction runs along contiguous memory."""
+    c1 = cos[:, None] * q0 + sin[:, None] * q1
+    c2 = cos[:, None] * q1 - sin[:, None] * q0
+    d1 = np.minimum(c1.max(axis=1)[:, None] - c1, c1 - c1.min(axis=1)[:, None])
+    d2 = np.minimum(c2.max(axis=1)[:, None] - c2, c2 - c2.min(axis=1)[:, None])
+    np.minimum(d1, d2, out=d1)
+    np.maximum(d1, 0.05, out=d1)
+    return (1.0 / d1).sum(axis=1)
 
 
 _COARSE = np.radians(np.arange(0.0, 90.0, 6.0))
+_COARSE_COS, _COARSE_SIN = np.cos(_COARSE), np.sin(_COARSE)
 _FINE = np.radians(np.arange(-5.0, 6.0, 1.0))
 
 
-def _best_heading(q: np.ndarray) -> float:
-    """L-shape fitting of (N, 2) ground-plane points: the rectangle's heading in [0, pi/2),
-    searched every 6 degrees, then every degree around the best."""
-    coarse = _COARSE[int(np.argmax(_closeness(q, _COARSE)))]
+def _best_heading(q0: np.ndarray, q1: np.ndarray) -> float:
+    """L-shape fitting of ground-plane points (x ``q0``, y ``q1``, (N,) contiguous): the
+    rectangle's heading in [0, pi/2), searched every 6 degrees, then every degree around the
+    best."""
+    coarse = _COARSE[int(np.argmax(_closeness(q0, q1, _COARSE_COS, _COARSE_SIN)))]
     fine = coarse + _FINE
-    return float(np.mod(fine[int(np.argmax(_closeness(q, fine)))], np.pi / 2))
+    best = fine[int(np.argmax(_closeness(q0, q1, np.cos(fine), np.sin(fine))))]
+    return float(np.mod(best, np.pi / 2))
 
 
 def _extend(lo: float, hi: float, target: float, centred: bool = False) -> tuple[float, float]:
@@ -103,41 +111,42 @@ def object_box(
         (centre (3,), range from the origin to the nearest point of the box): the same
         definitions as the KITTI ground truth (box centre, nearest point of the 3-D box).
     """
-    q = np.stack([dot3(points, basis[0]), dot3(points, basis[1])], axis=1)
-    h = dot3(points, basis[2])
-    if q.shape[0] < 3 or max(prior.length_m, prior.width_m) < 1.0:
+    q0, q1, h = dot3(points, basis[0]), dot3(points, basis[1]), dot3(points, basis[2])
+    n = q0.shape[0]
+    small = max(prior.length_m, prior.width_m) < 1.0
+    if n < 3 or small:
         # Too few points, or an object too small for its sides to show (people, cones):
         # face the sensor, so the nearest point is the middle of the front face.
-        mean = q.mean(axis=0)
-        theta = float(np.mod(np.arctan2(mean[1], mean[0]), np.pi / 2))
+        theta = math.atan2(float(q1.sum()) / n, float(q0.sum()) / n) % (math.pi / 2)
     else:  # heading from at most 160 points (evenly picked): the criterion sums over them
-        theta = _best_heading(q[:: max(1, q.shape[0] // 160)])
-    axes = np.array([[np.cos(theta), np.sin(theta)], [-np.sin(theta), np.cos(theta)]])
-    coords = np.einsum("nk,ak->na", q, axes)
-    spans = [_robust_span(coords[:, i], quantile) for i in range(2)]
-    ext = np.array([hi - lo for lo, hi in spans])
-    centroid = coords.mean(axis=0)
-    view = centroid / max(np.linalg.norm(centroid), 1e-9)
-    if ext.max() > 1.2 * prior.width_m:
-        length_axis = int(np.argmax(ext))
+        step = max(1, n // 160)
+        theta = _best_heading(q0[::step].copy(), q1[::step].copy())
+    cos, sin = math.cos(theta), math.sin(theta)
+    axes = np.array([[cos, sin], [-sin, cos]])
+    coords = (q0 * cos + q1 * sin, q1 * cos - q0 * sin)
+    spans = [_robust_span(c, quantile) for c in coords]
+    ext = [hi - lo for lo, hi in spans]
+    view = (float(coords[0].sum()) / n, float(coords[1].sum()) / n)  # their means
+    if max(ext) > 1.2 * prior.width_m:
+        length_axis = 0 if ext[0] >= ext[1] else 1
     else:  # one face seen: the axis along the viewing ray is the object's length
-        length_axis = int(np.argmax(np.abs(view)))
-    targets = np.empty(2)
+        length_axis = 0 if abs(view[0]) >= abs(view[1]) else 1
+    targets = [prior.width_m, prior.width_m]
     targets[length_axis] = prior.length_m
-    targets[1 - length_axis] = prior.width_m
-    small = max(prior.length_m, prior.width_m) < 1.0
     full = [_extend(lo, hi, t, small) for (lo, hi), t in zip(spans, targets, strict=True)]
     if side_rays is not None:
         full = _fit_inside_rays(full, spans, axes, basis, side_rays)
-    center_2d = np.array([(a + b) / 2 for a, b in full]) @ axes
+    mid = [(a + b) / 2 for a, b in full]
+    c_a = mid[0] * cos - mid[1] * sin  # (mid @ axes): the centre on the ground axes
+    c_b = mid[0] * sin + mid[1] * cos
     top = float(h.max())
     bottom = float(h.min()) if ground_offset is None else min(float(h.min()), ground_offset)
     if top - bottom < 0.5 * prior.height_m:
         bottom = top - prior.height_m
-    center = center_2d[0] * basis[0] + center_2d[1] * basis[1] + (top + bottom) / 2 * basis[2]
+    center = c_a * basis[0] + c_b * basis[1] + (top + bottom) / 2 * basis[2]
     # Nearest point of the box to the origin: per axis, the gap from 0 to the span.
     gaps = [max(lo, 0.0, -hi) for lo, hi in spans] + [max(bottom, 0.0, -top)]
-    distance = float(np.linalg.norm(gaps))
+    distance = math.sqrt(sum(g * g for g in gaps))
     if small:  # a person's box front is ahead of the body the LiDAR sees (arms, legs)
         distance = max(distance - (prior.width_m - TORSO_DEPTH_M) / 2, 0.0)
     return center, distance
@@ -145,18 +154,28 @@ def object_box(
 
 def _fit_inside_rays(full, spans, axes, basis, side_rays):
     """Slide the completed rectangle along each axis, within what keeps the visible points
-    inside it, so that it lies between the two side rays of its 2-D box (ground plane)."""
+    inside it, so that it lies between the two side rays of its 2-D box (ground plane).
+    (Two-vectors as Python floats: numpy's per-call cost dwarfs arithmetic this small.)"""
     origin, left, right = side_rays
-    o = np.array([origin @ basis[0], origin @ basis[1]]) @ axes.T
-    dirs = [np.array([d @ basis[0], d @ basis[1]]) @ axes.T for d in (left, right)]
+    b0, b1 = basis[0].tolist(), basis[1].tolist()
+    (a00, a01), (a10, a11) = axes.tolist()
+
+    def on_axes(v):  # (v @ basis[0], v @ basis[1]) @ axes.T
+        v = v.tolist()
+        g0 = v[0] * b0[0] + v[1] * b0[1] + v[2] * b0[2]
+        g1 = v[0] * b1[0] + v[1] * b1[1] + v[2] * b1[2]
+        return g0 * a00 + g1 * a01, g0 * a10 + g1 * a11
+
+    o = on_axes(origin)
+    d_left, d_right = on_axes(left), on_axes(right)
     # Inward normals of the two side lines (the frustum lies between them).
-    n_left = np.array([-dirs[0][1], dirs[0][0]])
-    n_right = np.array([dirs[1][1], -dirs[1][0]])
-    if n_left @ dirs[1] < 0:
-        n_left, n_right = -n_left, -n_right
+    n_left = (-d_left[1], d_left[0])
+    n_right = (d_right[1], -d_right[0])
+    if n_left[0] * d_right[0] + n_left[1] * d_right[1] < 0:
+        n_left, n_right = (-n_left[0], -n_left[1]), (-n_right[0], -n_right[1])
     full = [list(f) for f in full]
     for axis in range(2):
-        corners = np.array([[a, b] for a in full[0] for b in full[1]]) - o
+        corners = [(a - o[0], b - o[1]) for a in full[0] for b in full[1]]
         lo_shift = spans[axis][1] - full[axis][1]  # <= 0: keep the visible points inside
         hi_shift = spans[axis][0] - full[axis][0]  # >= 0
         # A face turned to the sensor is seen: the box never grows in front of it.
@@ -166,9 +185,9 @@ def _fit_inside_rays(full, spans, axes, basis, side_rays):
             hi_shift = min(hi_shift, spans[axis][1] - full[axis][1])
         shift = 0.0
         for n in (n_left, n_right):
-            gap = (corners @ n).min()
+            gap = min(c0 * n[0] + c1 * n[1] for c0, c1 in corners)
             if gap < 0 and abs(n[axis]) > 1e-6:
                 shift += -gap / n[axis]
-        shift = float(min(max(shift, lo_shift), hi_shift))  # np.clip, on floats
+        shift = min(max(shift, lo_shift), hi_shift)
         full[axis] = [full[axis][0] + shift, full[axis][1] + shift]
     return [tuple(f) for f in full]

@@ -22,8 +22,13 @@ def as_points(points: np.ndarray, name: str = "points", min_cols: int = 3) -> np
         arr = np.asarray(arr, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] < min_cols:
         raise DataError(f"{name}: expected an (N, {min_cols}) array, got shape {arr.shape}")
-    # Whole contiguous array first (fast); only when that fails look at x, y, z alone.
-    if not np.isfinite(arr).all() and not np.isfinite(arr[:, :3]).all():
+    # Whole array first, by its min and max (NaN propagates through both, inf is one of them:
+    # two reductions, no (N, C) temporary); only when that fails look at x, y, z alone.
+    if (
+        arr.size
+        and not (np.isfinite(arr.min()) and np.isfinite(arr.max()))
+        and not (np.isfinite(arr[:, :3]).all())
+    ):
         raise DataError(
             f"{name}: {int((~np.isfinite(arr[:, :3])).any(axis=1).sum())} points "
             "have NaN/inf coordinates"

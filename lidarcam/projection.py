@@ -97,35 +97,43 @@ def _project(pts, T_cam_lidar, camera, min_depth_m, rows):
     # Columns as contiguous arrays: elementwise work on them is several times faster than on
     # the strided columns of an (N, 3) array (this is the hot path of fusion). Every value is
     # computed by the same elementwise expressions whether or not the points were culled
-    # before, so culling early (depth, then u, then v) changes no number.
+    # before, so the culling order (one mask over every point, then the survivors) changes
+    # no number.
     x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))
     T_cam_lidar = T_cam_lidar.astype(pts.dtype)  # float32 sweeps stay float32
-    r = T_cam_lidar[2]
+    r0, r1, r = T_cam_lidar[0], T_cam_lidar[1], T_cam_lidar[2]
     zc = x * r[0] + y * r[1] + z * r[2] + r[3]
-    front = np.flatnonzero(zc > min_depth_m)
-    x, y, z, zc = (np.take(a, front) for a in (x, y, z, zc))
-    r0, r1 = T_cam_lidar[0], T_cam_lidar[1]
-    xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
     beyond_uv, beyond_index = np.zeros((0, 2)), np.zeros(0, np.int64)
     if camera.model == "pinhole" and not camera.D.any():
         K = camera.K
-        inv_z = 1.0 / zc
-        skew = K[0, 1] != 0.0
-        if skew:
-            yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
-            u = (K[0, 0] * xc + K[0, 1] * yc) * inv_z + K[0, 2]
-        else:  # K01 * yc is a signed zero: adding it changes no value
-            u = (K[0, 0] * xc) * inv_z + K[0, 2]
-        cols = np.flatnonzero((u >= 0) & (u < camera.width))
-        y_c = np.take(yc, cols) if skew else _row(x, y, z, r1, cols)
-        v = K[1, 1] * y_c * np.take(inv_z, cols) + K[1, 2]
-        in_rows = (v >= 0) & (v < camera.height)
-        ok = cols[in_rows]
-        uv = np.stack([np.take(u, ok), v[in_rows]], axis=1)
-        yc_ok = y_c[in_rows]
-        if rows is not None:
-            beyond_uv, beyond_index = _beyond(x, y, z, xc, zc, u, r1, front, camera, rows)
+        # Every point at once (no gather of the points in front first): the points behind the
+        # camera get meaningless u, v, never used.
+        xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
+        front = zc > min_depth_m
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            inv_z = 1.0 / zc
+            skew = K[0, 1] != 0.0
+            yc = None
+            if skew or rows is not None:
+                yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
+            if skew:
+                u = (K[0, 0] * xc + K[0, 1] * yc) * inv_z + K[0, 2]
+            else:  # K01 * yc is a signed zero: adding it changes no value
+                u = (K[0, 0] * xc) * inv_z + K[0, 2]
+            cols = np.flatnonzero(front & (u >= 0) & (u < camera.width))
+            y_c = _row(x, y, z, r1, cols) if yc is None else np.take(yc, cols)
+            v = K[1, 1] * y_c * np.take(inv_z, cols) + K[1, 2]
+            in_rows = (v >= 0) & (v < camera.height)
+            ok = cols[in_rows]
+            uv = np.stack([np.take(u, ok), v[in_rows]], axis=1)
+            yc_ok = y_c[in_rows]
+            if rows is not None:
+                beyond_uv, beyond_index = _beyond(xc, yc, zc, u, inv_z, front, camera, rows)
+        index = ok
     else:
+        front = np.flatnonzero(zc > min_depth_m)
+        x, y, z, zc = (np.take(a, front) for a in (x, y, z, zc))
+        xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
         yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
         points_cam = np.stack([xc, yc, zc], axis=1)
         uv, ok = camera.project(points_cam)
@@ -133,7 +141,7 @@ def _project(pts, T_cam_lidar, camera, min_depth_m, rows):
         uv = uv[ok]
         ok = np.flatnonzero(ok)
         yc_ok = np.take(yc, ok)
-    index = np.take(front, ok)
+        index = np.take(front, ok)
     points_cam = np.stack([np.take(xc, ok), yc_ok, np.take(zc, ok)], axis=1).astype(np.float64)
     uv = uv.astype(np.float64)
     projection = Projection(uv, points_cam[:, 2].copy(), index.astype(np.int64), points_cam)
@@ -146,25 +154,24 @@ def _row(x, y, z, row, at):
     return x * row[0] + y * row[1] + z * row[2] + row[3]
 
 
-def _beyond(x, y, z, xc, zc, u, r1, front, camera, rows):
+def _beyond(xc, yc, zc, u, inv_z, front, camera, rows):
     """The front points left or right of the image within ``rows``: (uv, index into the
-    cloud), u and v as ``(K @ p) / z`` (a division, not the projection's product by 1/z)."""
+    cloud), u and v as ``(K @ p) / z`` (a division, not the projection's product by 1/z).
+    ``xc, yc, zc, u, inv_z, front`` are per point of the cloud."""
     K = camera.K
-    # A superset first (u by 1/z and by division differ by far less than a pixel) ...
-    near = np.flatnonzero((u < 1.0) | (u >= camera.width - 1.0))
-    yc = _row(x, y, z, r1, near)
-    xc, zc = np.take(xc, near), np.take(zc, near)
+    v_lo, v_hi = max(rows[0], 0.0), min(rows[1], camera.height)
+    # A superset first (u and v by 1/z and by division differ by far less than a pixel) ...
+    v = K[1, 1] * yc * inv_z + K[1, 2]
+    near = np.flatnonzero(
+        front & ((u < 1.0) | (u >= camera.width - 1.0)) & (v >= v_lo - 1.0) & (v <= v_hi + 1.0)
+    )
+    xc, yc, zc = np.take(xc, near), np.take(yc, near), np.take(zc, near)
     u_b = (K[0, 0] * xc + K[0, 1] * yc) / zc + K[0, 2]
     v_b = K[1, 1] * yc / zc + K[1, 2]
     # ... then exactly the test on the divided u and v.
-    v_lo, v_hi = rows
-    ok = (
-        ((u_b < 0) | (u_b >= camera.width))
-        & (v_b >= max(v_lo, 0.0))
-        & (v_b <= min(v_hi, camera.height))
-    )
+    ok = ((u_b < 0) | (u_b >= camera.width)) & (v_b >= v_lo) & (v_b <= v_hi)
     uv = np.stack([u_b[ok], v_b[ok]], axis=1).astype(np.float64)
-    return uv, np.take(front, near[ok]).astype(np.int64)
+    return uv, near[ok].astype(np.int64)
 
 
 def camera_from_projection_matrix(P: np.ndarray, width: int, height: int):

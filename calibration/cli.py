@@ -127,18 +127,10 @@ def add_calibrate(subparsers) -> None:
     p.set_defaults(func=run_calibrate)
 
 
-def run_calibrate(args) -> int:
-    from dataclasses import replace
-
+def _capture_paths(args):
+    """(images, clouds, camera, board) of ``calibrate``: the flags, else ``--folder``'s."""
     from lidarcam.errors import ConfigError
-    from lidarcam.outputs import check_out_path, output_folder
 
-    from .pipeline import calibrate
-    from .settings import CalibrationSettings
-
-    check_out_path(args.out)  # before any work
-    if getattr(args, "bag", None) is not None:
-        return _run_calibrate_bag(args)
     images, clouds, camera, board = args.images, args.clouds, args.camera, args.board
     if args.folder is not None:
         from lidarcam.datasets.captures import find_capture_folder
@@ -160,6 +152,27 @@ def run_calibrate(args) -> int:
     ]
     if missing:
         raise ConfigError(f"missing {', '.join(missing)} (or give --folder)")
+    return images, clouds, camera, board
+
+
+def run_calibrate(args) -> int:
+    from dataclasses import replace
+
+    from lidarcam.errors import ConfigError
+    from lidarcam.outputs import check_out_path, output_folder
+
+    from .pipeline import calibrate
+    from .settings import CalibrationSettings
+
+    check_out_path(args.out)  # before any work
+    bag = getattr(args, "bag", None)
+    if bag is not None:  # calibrate --bag: the still captures are extracted first
+        if not args.image_topic or not args.cloud_topic or args.board is None:
+            raise ConfigError("calibrate --bag needs --image-topic, --cloud-topic and --board")
+        images = clouds = None
+        camera, board = args.camera, args.board
+    else:
+        images, clouds, camera, board = _capture_paths(args)
     exports = {e.strip().lower() for e in args.export.split(",") if e.strip()}
     unknown = exports - {"kitti", "ros"}
     if unknown:
@@ -199,20 +212,37 @@ def run_calibrate(args) -> int:
 
         lidar = settings.lidar if settings.lidar is not None else LidarBoardSettings()
         settings = replace(settings, lidar=replace(lidar, beam_divergence_rad=args.beam_divergence))
-    with output_folder(args.out) as tmp:  # OUT whole or not at all; the old one -> OUT.prev
-        result = calibrate(images, clouds, camera, board, tmp, settings)
+    import contextlib
+    import tempfile
+
+    extract_report = None
+    # --bag: the captures go to a temporary folder (OUT gets the calibration and the report)
+    captures = (
+        tempfile.TemporaryDirectory(prefix="lidarcam_captures_")
+        if bag is not None
+        else contextlib.nullcontext()
+    )
+    with captures as workdir, output_folder(args.out) as tmp:  # OUT whole or not at all
+        if bag is None:
+            result = calibrate(images, clouds, camera, board, tmp, settings)
+        else:
+            from lidarcam.datasets.recordings.cli import recording_settings
+
+            from .recordings import calibrate_recording
+
+            topics, pairing = recording_settings(args)
+            result, extract_report = calibrate_recording(
+                bag, topics, board, tmp, settings, workdir, camera, pairing=pairing, progress=True
+            )
+            print(f"{bag}: {len(extract_report['captures'])} still periods extracted")
+            camera = camera or Path(workdir) / "camera.yaml"
         outputs = list(result.outputs)
         plan = _plan(args, result, camera, board, tmp, outputs) if args.plan else None
-        extract_report = getattr(args, "extract_report", None)
-        start = (extract_report or {}).get("starting_extrinsic")
-        if start is not None:  # calibrate --bag with a /tf_static: how far the result is
-            from .recordings import starting_extrinsic_difference
-
-            start.update(starting_extrinsic_difference(start["T_cam_lidar"], result.T_cam_lidar))
-        if extract_report is not None:  # calibrate --bag
+        if extract_report is not None:  # calibrate --bag: the extraction's report beside
             from lidarcam.io import write_json
 
             outputs.append(write_json(tmp / "extract_report.json", extract_report))
+    start = (extract_report or {}).get("starting_extrinsic")  # set from a /tf_static
     import numpy as np
 
     rep = result.report
@@ -299,34 +329,3 @@ def _plan(args, result, camera, board, tmp, outputs):
         tmp, plan, feats, result.T_cam_lidar, camera, board, image, not args.no_figures
     )
     return plan
-
-
-def _run_calibrate_bag(args) -> int:
-    """``calibrate --bag``: extract the still captures to a temporary folder, then run."""
-    import tempfile
-
-    from lidarcam.datasets.recordings.cli import recording_settings
-    from lidarcam.errors import ConfigError
-
-    from .recordings import extract_calibration
-
-    if not args.image_topic or not args.cloud_topic or args.board is None:
-        raise ConfigError("calibrate --bag needs --image-topic, --cloud-topic and --board")
-    topics, pairing = recording_settings(args)
-    with tempfile.TemporaryDirectory(prefix="lidarcam_captures_") as tmp:
-        from lidarcam.datasets.recordings import StillSettings
-
-        rep = extract_calibration(
-            args.bag, topics, tmp, args.board, StillSettings(), pairing, progress=True
-        )
-        print(f"{args.bag}: {len(rep['captures'])} still periods extracted")
-        camera = args.camera or (Path(tmp) / "camera.yaml")
-        if not Path(camera).is_file():
-            raise ConfigError("calibrate --bag: give --camera-info-topic or --camera")
-        args.bag, args.folder = None, None
-        args.images, args.clouds = str(Path(tmp) / "images"), str(Path(tmp) / "clouds")
-        args.camera, args.board = Path(camera), Path(tmp) / "board.yaml"
-        args.extract_report = rep  # written into the output folder with the results
-        if rep.get("starting_extrinsic"):  # /tf_static: the solve's starting extrinsic
-            args.initial_T_cam_lidar = rep["starting_extrinsic"]["T_cam_lidar"]
-        return run_calibrate(args)

@@ -402,14 +402,28 @@ def _stretch(idx: list[int], kind: str, img_st, motion, still) -> dict:
     }
 
 
-def calibrate_recording(path, topics: Topics, board_path, out, settings=None, workdir=None):
+def calibrate_recording(
+    path,
+    topics: Topics,
+    board_path,
+    out,
+    settings=None,
+    workdir=None,
+    camera=None,
+    still: StillSettings = StillSettings(),
+    pairing: PairingSettings = PairingSettings(),
+    progress: bool = False,
+):
     """Extract the still captures into ``workdir`` (default ``out/captures``), then
-    :func:`~lidarcam.calibration.pipeline.calibrate` them; returns (result, extract report).
+    :func:`~lidarcam.calibration.pipeline.calibrate` them into ``out``; returns (result,
+    extract report). The one copy of extract + calibrate (``lidarcam calibrate --bag``).
 
-    A ``/tf_static`` linking the image's and the cloud's frames is the solve's starting
-    extrinsic (``initial_T_cam_lidar``) unless ``settings`` has one; the report's
-    ``starting_extrinsic`` then holds how far the result is from it
-    (``result_difference_m``, ``result_difference_deg``)."""
+    ``camera``: a camera file to use instead of the recording's CameraInfo (needed when
+    ``topics`` has none). A ``/tf_static`` linking the image's and the cloud's frames is the
+    solve's starting extrinsic (``initial_T_cam_lidar``) unless ``settings`` has one; the
+    report's ``starting_extrinsic`` then holds how far the result is from it
+    (``result_difference_m``, ``result_difference_deg``). ``still``, ``pairing``,
+    ``progress``: as in :func:`extract_calibration`."""
     from dataclasses import replace
 
     from .pipeline import calibrate
@@ -419,12 +433,24 @@ def calibrate_recording(path, topics: Topics, board_path, out, settings=None, wo
     settings = settings or CalibrationSettings()
     workdir = Path(workdir) if workdir else out / "captures"
     guess = settings.initial_T_cam_lidar
+    if camera is not None and not Path(camera).is_file():  # before any work
+        raise DataError(f"{camera}: camera file not found")
+    if camera is None and not topics.camera_info:
+        raise DataError(f"{path}: no camera model: give the CameraInfo topic or a camera file")
     report = extract_calibration(
-        path, topics, workdir, board_path, lidar_settings=settings.lidar, T_cam_lidar_guess=guess
+        path,
+        topics,
+        workdir,
+        board_path,
+        still,
+        pairing,
+        progress,
+        lidar_settings=settings.lidar,
+        T_cam_lidar_guess=guess,
     )
-    camera = workdir / "camera.yaml"
+    camera = Path(camera) if camera is not None else workdir / "camera.yaml"
     if not camera.is_file():
-        raise DataError(f"{path}: no camera_info topic given: the camera model is needed")
+        raise DataError(f"{path}: no CameraInfo message on {topics.camera_info}")
     start = report.get("starting_extrinsic")
     if start is not None and guess is None:
         settings = replace(settings, initial_T_cam_lidar=start["T_cam_lidar"])

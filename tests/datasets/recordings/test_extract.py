@@ -218,3 +218,16 @@ def test_frames_write_the_tf_static_extrinsic(tmp_path):
     extract_frames(path, Topics("/cam/image", "/lidar"), tmp_path / "f", figures=False)
     got = read_extrinsics(tmp_path / "f" / "tf_static_extrinsics.yaml")
     np.testing.assert_allclose(got, T_cam_lidar, atol=1e-9)
+
+
+def test_calibrate_recording_without_a_camera_model(tmp_path):
+    """No CameraInfo topic and no camera file, or a camera file that is not there: the
+    library says what is missing before any work (the recording is not even opened)."""
+    from lidarcam.calibration.recordings import calibrate_recording
+
+    topics = Topics(image=ACFR.image, cloud=ACFR.cloud)
+    bag, board = tmp_path / "none.bag", tmp_path / "board.yaml"
+    with pytest.raises(DataError, match="none.bag: no camera model: give the CameraInfo topic"):
+        calibrate_recording(bag, topics, board, tmp_path / "o")
+    with pytest.raises(DataError, match="missing.yaml: camera file not found"):
+        calibrate_recording(bag, topics, board, tmp_path / "o", camera=tmp_path / "missing.yaml")

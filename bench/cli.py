@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from pathlib import Path
 
-from lidarcam.errors import ConfigError
+from lidarcam.errors import ConfigError, DataError
 from lidarcam.fusion.cli import (
     add_box_source,
     add_fusion_options,
@@ -111,7 +112,9 @@ def add_bench_kitti(subparsers) -> None:
         help="LiDAR (and camera) range error against KITTI object labels",
         description="For every labelled object: ground truth = range from the cam0_rect "
         "origin to the nearest point of its 3-D box, and its centre; our "
-        "estimate; the errors, per class and distance bin.",
+        "estimate; the errors, per class and distance bin. A frame that cannot be read "
+        "is listed with its reason and the rest still run (exit status 0: every frame "
+        "scored, 1: some skipped, 2: none).",
     )
     p.add_argument("--kitti", type=Path, required=True, help="KITTI object folder")
     p.add_argument("--frames", nargs="+", default=None, help="frame ids (default: all)")
@@ -201,4 +204,17 @@ def run_bench_kitti(args) -> int:
         print(f"camera ({args.camera_range}):")
         print(format_table(summary, "camera"))
     print("wrote " + ", ".join(str(p) for p in paths))
+    bad = summary["bad_frames"]
+    if bad:  # listed above and in summary.json; the exit status says so too
+        if not summary["frames"]:
+            raise DataError(
+                f"bench kitti: none of the {len(bad)} frames could be scored "
+                f"(listed in {args.out / 'summary.json'})"
+            )
+        print(
+            f"bench kitti: {len(bad)} of {len(bad) + len(summary['frames'])} frames skipped: "
+            + ", ".join(b["frame"] for b in bad),
+            file=sys.stderr,
+        )
+        return 1
     return 0

@@ -364,9 +364,10 @@ def write_bench_outputs(bench: dict, out_dir) -> list[Path]:
         write_json(out_dir / "summary.json", bench["summary"]),
         write_text_atomic(out_dir / "objects.csv", rows_to_csv(bench["rows"])),
     ]
-    paths.append(error_figure(bench["rows"], out_dir / "distance_error.png"))
     scored = [r for r in bench["rows"] if r["evaluated"]]
-    paths.append(sigma_figure(scored, out_dir / "distance_sigma.png"))
+    if scored:  # figures of nothing (every frame skipped) would only mislead
+        paths.append(error_figure(bench["rows"], out_dir / "distance_error.png"))
+        paths.append(sigma_figure(scored, out_dir / "distance_sigma.png"))
     return paths
 
 

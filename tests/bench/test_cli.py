@@ -92,3 +92,24 @@ def test_cones_failed_run_keeps_the_previous_outputs_whole(cones, tmp_path, rng,
     capsys.readouterr()
     assert main(["bench", "cones", str(good), "--out", str(good)]) == 2
     assert "t.csv: exists and is a file" in capsys.readouterr().err
+
+
+def test_kitti_command_exit_status_says_whether_frames_were_skipped(tmp_path, capsys):
+    """A frame that cannot be read: listed, the others scored, exit 1; none readable: 2."""
+    import shutil
+
+    root = tmp_path / "kitti"
+    shutil.copytree(SAMPLES / "kitti", root)
+    sweeps = sorted((root / "training" / "velodyne").glob("*.bin"))
+    with open(sweeps[0], "ab") as f:
+        f.write(b"\0" * 6)  # not a multiple of 16 bytes
+    args = ["bench", "kitti", "--kitti", str(root), "--jobs", "1"]
+    assert main([*args, "--out", str(tmp_path / "one")]) == 1
+    summary = json.loads((tmp_path / "one" / "summary.json").read_text())
+    assert [b["frame"] for b in summary["bad_frames"]] == [sweeps[0].stem]
+    assert f"1 of {len(sweeps)} frames skipped: {sweeps[0].stem}" in capsys.readouterr().err
+    for sweep in sweeps[1:]:
+        with open(sweep, "ab") as f:
+            f.write(b"\0" * 6)
+    assert main([*args, "--out", str(tmp_path / "none")]) == 2
+    assert "none of the" in capsys.readouterr().err

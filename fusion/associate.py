@@ -23,8 +23,9 @@ background and nearer objects that overlap it. ``fuse_boxes`` separates them:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -330,11 +331,9 @@ def fuse_boxes(
                 r_box = row_norms(take_rows(P, in_box[inside(in_box, box, 0.0)]))
             r_sel = row_norms(pts_obj)
             spread = percentile_linear(r_sel, 90) - percentile_linear(r_sel, 10) if n > 2 else 0.0
-            diag = replace(
-                _diagnostics(box, selection, distance, uv, r_box, camera),
-                range_spread_m=spread,
-                shared=bool(not selection.note and shared_points[sel].any()),
-                box_score=float(score),
+            shared = bool(not selection.note and shared_points[sel].any())
+            diag = _diagnostics(
+                box, selection, distance, uv, r_box, camera, spread, shared, float(score)
             )
             sigma_d, sigma_c, terms = object_sigmas(diag, prior)
         else:
@@ -382,7 +381,7 @@ _OFF_IMAGE = (-10.0, -10.0, -9.0, -9.0)  # stands in for a bad box: no point can
 
 def _box_problem(box, camera: CameraModel) -> str | None:
     """Why a box cannot be fused (not finite, empty, outside the image), or None."""
-    if not np.isfinite(box).all():
+    if not all(math.isfinite(v) for v in box):
         return f"box {[float(v) for v in box]} is not finite"
     if not (box[2] > box[0] and box[3] > box[1]):
         return f"box {[float(v) for v in box]} has zero area (expected x1 < x2, y1 < y2)"
@@ -400,16 +399,21 @@ def _clipped(box, camera: CameraModel) -> tuple[float, float, float, float]:
     )
 
 
-def _diagnostics(box, selection, distance, uv, r_box, camera):
+def _diagnostics(box, selection, distance, uv, r_box, camera, spread, shared, box_score):
     """What the frame says about one object's estimate (:class:`ObjectDiagnostics`); ``r_box``
-    are the ranges of the (non-ground) points in its box."""
+    are the ranges of the (non-ground) points in its box; ``spread``, ``shared``,
+    ``box_score``: its fields of those names."""
     sel = selection.index
     n = int(sel.size)
-    f = float(np.sqrt(camera.K[0, 0] * camera.K[1, 1]))
+    f = math.sqrt(camera.K[0, 0] * camera.K[1, 1])
     box_w, box_h = box[2] - box[0], box[3] - box[1]
-    suv = uv[sel]
-    area_px = max(float(np.ptp(suv[:, 0]) * np.ptp(suv[:, 1])), 1.0) if n > 2 else box_w * box_h
-    spacing_rad = float(np.sqrt(area_px / max(n, 1))) / f
+    if n > 2:
+        suv = take_rows(uv, sel)
+        su, sv = suv[:, 0], suv[:, 1]
+        area_px = max(float((su.max() - su.min()) * (sv.max() - sv.min())), 1.0)
+    else:
+        area_px = box_w * box_h
+    spacing_rad = math.sqrt(area_px / max(n, 1)) / f
     n_front = int(np.count_nonzero(r_box < distance - 0.5))
     front_share = n_front / (n_front + max(n, 1))
     edge = 2.0
@@ -431,6 +435,9 @@ def _diagnostics(box, selection, distance, uv, r_box, camera):
         float(front_share),
         border,
         float(expected),
+        range_spread_m=spread,
+        shared=shared,
+        box_score=box_score,
     )
 
 

@@ -118,7 +118,7 @@ def range_adaptive_clusters(
     x, y, z = (np.ascontiguousarray(points[:, i]) for i in range(3))
     horizontal = np.sqrt(x * x + z * z)
     r = np.maximum(np.sqrt(horizontal * horizontal + y * y), 1e-3)
-    v = np.clip(voxel_m * r / reference_m, min_m, max_m)
+    v = np.minimum(np.maximum(voxel_m * r / reference_m, min_m), max_m)  # np.clip's values
     r1, r2 = reference_m * min_m / voxel_m, reference_m * max_m / voxel_m
     k = reference_m / voxel_m
     # rho = integral of dr / v(r): linear below r1 and above r2, logarithmic between.

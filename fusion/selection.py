@@ -11,6 +11,7 @@ best-explained first, and the points a box takes are no longer available to the 
 from __future__ import annotations
 
 import heapq
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -179,10 +180,24 @@ def range_split(ranges: np.ndarray, gap_m: float) -> np.ndarray:
     """Labels splitting 1-D ranges at gaps larger than ``gap_m`` (or 3 % of the range)."""
     order = np.argsort(ranges)
     r = ranges[order]
-    cuts = np.diff(r) > np.maximum(gap_m, 0.03 * r[1:])
+    cuts = (r[1:] - r[:-1]) > np.maximum(gap_m, 0.03 * r[1:])
+    in_order = np.zeros(r.size, dtype=np.int64)
+    np.cumsum(cuts, out=in_order[1:])
     labels = np.empty(r.size, dtype=np.int64)
-    labels[order] = np.concatenate([[0], np.cumsum(cuts)])
+    labels[order] = in_order
     return labels
+
+
+def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, lengths) of the runs of equal values in a non-empty 1-D array."""
+    change = np.empty(values.size, dtype=bool)
+    change[0] = True
+    np.not_equal(values[1:], values[:-1], out=change[1:])
+    starts = np.flatnonzero(change)
+    lengths = np.empty_like(starts)
+    lengths[:-1] = starts[1:] - starts[:-1]
+    lengths[-1] = values.size - starts[-1]
+    return starts, lengths
 
 
 def choose_cluster(
@@ -211,8 +226,7 @@ def choose_cluster(
         return empty
     n_all = np.bincount(labels[free])
     sorted_lab = np.take(labels, members_all)
-    starts = np.flatnonzero(np.diff(sorted_lab, prepend=sorted_lab[0] - 1))
-    counts = np.diff(starts, append=sorted_lab.size)
+    starts, counts = _runs(sorted_lab)
     top = np.argsort(-counts, kind="stable")[:6]
     g = take_rows(stats, members_all)
     lo = np.minimum.reduceat(g, starts, axis=0)[top]
@@ -221,7 +235,7 @@ def choose_cluster(
     extent = (hi[:, 0] - lo[:, 0]) + (hi[:, 1] - lo[:, 1])
     prior = class_prior(label)
     box_w, box_h = box[2] - box[0], box[3] - box[1]
-    z_expected = fy * prior.height_m / max(box_h, 1.0)
+    z_expected = float(fy * prior.height_m / max(box_h, 1.0))
     max_extent = max_extent_m(prior)
     n_c = counts[top].astype(np.float64)
     total = n_all[sorted_lab[starts[top]]].astype(np.float64)
@@ -229,18 +243,22 @@ def choose_cluster(
     fill = np.minimum(np.maximum((hi[:, 2] - lo[:, 2]) / box_w, 0.05), 1.0) * np.minimum(
         np.maximum((hi[:, 3] - lo[:, 3]) / box_h, 0.05), 1.0
     )
+    # Python floats from here: scalar arithmetic on numpy scalars costs several times more
+    # (the same IEEE operations, so the same values).
+    bounds = [(int(starts[t]), int(starts[t] + counts[t])) for t in top.tolist()]
     candidates = [
-        (
-            members_all[starts[t] : starts[t] + counts[t]],
-            n_c[i],
-            total[i],
-            z_mean[i],
-            extent[i],
-            fill[i],
+        (members_all[a:b], n, tot, z, ext, f)
+        for (a, b), n, tot, z, ext, f in zip(
+            bounds,
+            n_c.tolist(),
+            total.tolist(),
+            z_mean.tolist(),
+            extent.tolist(),
+            fill.tolist(),
+            strict=True,
         )
-        for i, t in enumerate(top)
     ]
-    for i in np.flatnonzero((extent > max_extent) & (n_c > 1)):
+    for i in [i for i, c in enumerate(candidates) if c[4] > max_extent and c[1] > 1]:
         # Too large for the class: several objects joined; split along the range.
         members = candidates[i][0]
         sub = range_split(ranges[members], 0.5)
@@ -272,10 +290,10 @@ def choose_cluster(
     for members, n, tot, z_c, ext, f in candidates:
         # Box height underestimates the object when it is truncated/occluded: only penalise
         # depths nearer than expected (ratio < 1) and far beyond it, with a soft log-normal.
-        log_ratio = float(np.log(z_c / z_expected))
-        w_depth = float(np.exp(-0.5 * (log_ratio / settings.depth_sigma) ** 2))
+        log_ratio = math.log(z_c / z_expected)
+        w_depth = math.exp(-0.5 * (log_ratio / settings.depth_sigma) ** 2)
         if log_ratio > 0.0:
-            w_depth = max(w_depth, float(np.exp(-0.5 * log_ratio**2)))
+            w_depth = max(w_depth, math.exp(-0.5 * log_ratio**2))
         w_size = 1.0 if n < 2 or ext <= max_extent else 0.3
         # The object fills its box; a pole or a sign in front of it does not.
         score = n * (n / tot) * w_depth * w_size * (f if n > 1 else 0.0025) ** 0.5

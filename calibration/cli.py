@@ -279,6 +279,9 @@ def run_calibrate(args) -> int:
             + "] cm"
         )
     rings = rep.lidar_ring_corrections
+    stage = rep.ring_stage or {}
+    if not rings and stage.get("mode") != "off" and stage.get("reason"):
+        print(f"LiDAR ring range corrections: not estimated: {stage['reason']}")
     if rings:
         print(
             f"LiDAR ring range corrections ({len(rings['ring'])} rings, in extrinsics.yaml): "

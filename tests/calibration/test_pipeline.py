@@ -16,7 +16,7 @@ from lidarcam.cli import main
 from lidarcam.clouds import read_cloud, write_pcd
 from lidarcam.errors import CalibrationError
 from lidarcam.geometry import transform_difference
-from lidarcam.io import read_yaml, write_yaml
+from lidarcam.io import read_json, read_yaml, write_yaml
 
 
 def touch(path: Path) -> Path:
@@ -60,6 +60,10 @@ def test_calibrate_cli_recovers_simulated_truth(sim_folder, tmp_path, capsys):
     assert rc == 0
     printed = capsys.readouterr().out
     assert "used 8 of 8 captures" in printed
+    report = read_json(out / "report.json")
+    if not report["ring_stage"]["estimated"]:  # and why not, in the report's words
+        reason = report["ring_stage"]["reason"]
+        assert f"LiDAR ring range corrections: not estimated: {reason}" in printed
     lines = printed.strip().splitlines()
     assert lines[-1].startswith("verdict: ")  # the last line: enough or not, and why
     for name in ("extrinsics.yaml", "report.json", "static_transform_publisher.txt"):

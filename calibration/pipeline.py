@@ -88,9 +88,13 @@ def solve_outcomes(
             return solve_extrinsic(feats, camera, board, solver, T_init=T0), good
         except CalibrationError as exc:
             failed = failure_summary(outcomes)
+            # the summary groups by reason with capture ids: say once where their files are
+            paths = [p for o in outcomes if o.reason for p in (o.image_path, o.cloud_path)]
+            folders = sorted({str(Path(p).parent) for p in paths if p})
             raise CalibrationError(
                 f"{exc}: {len(good)} of {len(outcomes)} captures usable"
                 + (f"; failed: {failed}" if failed else "")
+                + (f" (the captures' files are in {', '.join(folders)})" if folders else "")
             ) from exc
 
     quick, changed = None, 0

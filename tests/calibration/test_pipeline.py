@@ -150,7 +150,7 @@ def test_calibrate_wrong_intrinsics_size_raises_and_writes_report(sim_folder, tm
         CalibrationError,
         match=r"needs >= 3 usable captures, got 0.*0 of 8 "
         r"captures usable; failed: pose1, .*image is 1280x960 but the camera "
-        r"intrinsics are for 640x480",
+        r"intrinsics are for 640x480.* \(the captures' files are in .*images\)$",
     ):
         calibrate(
             sim_folder / "images",

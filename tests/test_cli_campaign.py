@@ -157,8 +157,8 @@ def test_bench_kitti_campaign(kitti, capsys):
         capsys,
         accepted={("label_2/000134.txt", "empty")},  # no objects in the frame: valid
     )  # fmt: skip
-    # bench kitti lists a bad frame in summary.json's bad_frames and exits 0
-    assert codes["label_2/000134.txt", "truncated"] == 0
+    # bench kitti lists a bad frame in summary.json's bad_frames, scores the other, exits 1
+    assert codes["label_2/000134.txt", "truncated"] == 1
 
 
 def test_bench_cones_campaign(tmp_path, capsys):

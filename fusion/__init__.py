@@ -36,7 +36,7 @@ from lidarcam.fusion.outputs import write_fusion_outputs
 from lidarcam.fusion.plate import fuse_files, load_plate_frame, read_box_file
 from lidarcam.fusion.priors import CLASS_PRIORS, DEFAULT_PRIOR, ClassPrior, class_prior, find_prior
 from lidarcam.fusion.settings import FusionSettings
-from lidarcam.fusion.shape import ground_basis, nearest_range_m, object_box
+from lidarcam.fusion.shape import ground_basis, heading_spread, nearest_range_m, object_box
 from lidarcam.fusion.uncertainty import ObjectDiagnostics, error_terms, object_sigmas
 
 __all__ = [
@@ -64,6 +64,7 @@ __all__ = [
     "ground_basis",
     "label_boxes",
     "load_plate_frame",
+    "heading_spread",
     "nearest_range_m",
     "object_box",
     "object_sigmas",

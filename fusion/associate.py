@@ -38,7 +38,7 @@ from lidarcam.fusion.ground import fit_ground_plane, ground_mask
 from lidarcam.fusion.priors import class_prior, max_extent_m
 from lidarcam.fusion.selection import Selection, assign_clusters, box_frustum
 from lidarcam.fusion.settings import FusionSettings
-from lidarcam.fusion.shape import ground_basis, object_box
+from lidarcam.fusion.shape import ground_basis, heading_spread, object_box
 from lidarcam.fusion.uncertainty import ObjectDiagnostics, object_sigmas, sigma_reasons
 from lidarcam.geometry import as_points, check_transform, transform_points
 from lidarcam.limits import limits
@@ -332,8 +332,9 @@ def fuse_boxes(
             r_sel = row_norms(pts_obj)
             spread = percentile_linear(r_sel, 90) - percentile_linear(r_sel, 10) if n > 2 else 0.0
             shared = bool(not selection.note and shared_points[sel].any())
+            heading = heading_spread(pts_obj, basis, prior, settings.near_quantile)
             diag = _diagnostics(
-                box, selection, distance, uv, r_box, camera, spread, shared, float(score)
+                box, selection, distance, uv, r_box, camera, spread, shared, float(score), heading
             )
             sigma_d, sigma_c, terms = object_sigmas(diag, prior)
         else:
@@ -399,10 +400,10 @@ def _clipped(box, camera: CameraModel) -> tuple[float, float, float, float]:
     )
 
 
-def _diagnostics(box, selection, distance, uv, r_box, camera, spread, shared, box_score):
+def _diagnostics(box, selection, distance, uv, r_box, camera, spread, shared, box_score, heading):
     """What the frame says about one object's estimate (:class:`ObjectDiagnostics`); ``r_box``
     are the ranges of the (non-ground) points in its box; ``spread``, ``shared``,
-    ``box_score``: its fields of those names."""
+    ``box_score``, ``heading``: its fields of those names (``heading_spread_m``)."""
     sel = selection.index
     n = int(sel.size)
     f = math.sqrt(camera.K[0, 0] * camera.K[1, 1])
@@ -438,6 +439,7 @@ def _diagnostics(box, selection, distance, uv, r_box, camera, spread, shared, bo
         range_spread_m=spread,
         shared=shared,
         box_score=box_score,
+        heading_spread_m=heading,
     )
 
 

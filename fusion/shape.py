@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from lidarcam.fusion.priors import ClassPrior
-from lidarcam.geometry import dot3
+from lidarcam.geometry import as_points, dot3
 
 TORSO_DEPTH_M = 0.25  # chest depth of an adult: the part of a person the LiDAR sees
 
@@ -191,3 +191,59 @@ def _fit_inside_rays(full, spans, axes, basis, side_rays):
         shift = min(max(shift, lo_shift), hi_shift)
         full[axis] = [full[axis][0] + shift, full[axis][1] + shift]
     return [tuple(f) for f in full]
+
+
+# heading_spread: headings HEADING_STEP_DEG apart whose L-shape criterion is within
+# HEADING_SUPPORT of the best are supported by the points about as well (chosen on the 18
+# labelled KITTI frames, docs/benchmarks.md); at most HEADING_MAX_POINTS points, evenly
+# picked as the heading fit picks them.
+HEADING_SUPPORT = 0.95
+HEADING_STEP_DEG = 2.0
+HEADING_MAX_POINTS = 160
+_SPREAD = np.radians(np.arange(0.0, 90.0, HEADING_STEP_DEG))
+# float32: micrometres at these ranges, and several times faster here
+_SPREAD_COS, _SPREAD_SIN = np.cos(_SPREAD).astype(np.float32), np.sin(_SPREAD).astype(np.float32)
+
+
+def heading_spread(
+    points: np.ndarray, basis: np.ndarray, prior: ClassPrior, quantile: float = 0.02
+) -> float:
+    """How much a rigid object's distance changes over the headings its points support.
+
+    The distance is to the nearest point of the rectangle fitted to the points (in the ground
+    plane), which turns with the fitted heading. Every heading (``HEADING_STEP_DEG`` apart)
+    whose L-shape criterion (the one :func:`object_box` maximises) is within
+    ``HEADING_SUPPORT`` of the best is supported by the points about as well; the result is
+    the largest change of the distance from the best heading's over them (metres): large for
+    a car seen end-on with its side at grazing incidence, 0 for a clean L-shape. The
+    fusion's ``ObjectDiagnostics.heading_spread_m``.
+
+    Args:
+        points: (N, 3) the object's points in the reference frame (origin at the sensor).
+        basis: (3, 3) :func:`ground_basis` of the reference frame's up direction.
+        prior: the object's class; a person class (narrower than 1 m) has no rectangle: 0.
+        quantile: the rectangle spans the points between these quantiles (as the fit).
+    Raises:
+        DataError: ``points`` is not an (N, 3) finite array.
+    """
+    points = as_points(points)
+    n_all = points.shape[0]
+    if prior.width_m < 1.0 or n_all < 3:
+        return 0.0
+    picked = points[:: max(1, n_all // HEADING_MAX_POINTS)]
+    q0 = dot3(picked, basis[0]).astype(np.float32)
+    q1 = dot3(picked, basis[1]).astype(np.float32)
+    score = _closeness(q0, q1, _SPREAD_COS, _SPREAD_SIN)
+    supported = np.flatnonzero(score >= HEADING_SUPPORT * score.max())
+    best = int(np.flatnonzero(supported == int(np.argmax(score)))[0])
+    # The rectangle spanned by the points (between their quantiles) at each supported heading,
+    # and the range to its nearest point.
+    cos, sin = _SPREAD_COS[supported][:, None], _SPREAD_SIN[supported][:, None]
+    n = q0.size
+    k = int(quantile * (n - 1)) if n >= 20 else 0
+    gaps = []
+    for along in (cos * q0 + sin * q1, cos * q1 - sin * q0):
+        ends = np.sort(along, axis=1)[:, [k, n - 1 - k]]
+        gaps.append(np.maximum(np.maximum(ends[:, 0], 0.0), -ends[:, 1]))
+    distance = np.hypot(gaps[0], gaps[1])
+    return float(np.abs(distance - distance[best]).max())

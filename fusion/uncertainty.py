@@ -27,7 +27,12 @@ the frame says about it, as independent error terms added in quadrature:
 - **depth cue**: the box height implies a depth for the class; when the chosen cluster
   disagrees with it, part of that disagreement is an error;
 - **few points**: fewer points than the box's point density leads one to expect for an
-  object of its size.
+  object of its size (for a rigid object a share of it: its glass and tyres return few);
+- **heading**: a rigid object's distance is to the nearest point of the rectangle fitted to
+  its points, which depends on the rectangle's heading; when the points support other
+  headings about as well (a car seen end-on, its side at grazing incidence, its rear
+  rounded), the distance is as uncertain as it changes over them
+  (:func:`lidarcam.fusion.shape.heading_spread`).
 
 The centre adds its own terms to the distance's: the box's heading (a guess when the points
 are few against the object's size) and the depth the points do not cover (one face seen:
@@ -50,9 +55,12 @@ from lidarcam.fusion.priors import ClassPrior
 # The constants of the model (shares of class sizes, not per-class values): the LiDAR's range
 # noise, the share of the point spacing by which the nearest surface is missed, the weight of
 # the depth cue's disagreement, how sharply a runner-up cluster's score turns into a chance
-# of being right, and the shares below. THIN_HIT_SHARE, BOX_SHARE, CENTER_SPACING_FACTOR and
-# CENTER_UNSEEN_SHARE were chosen on the 18 labelled KITTI frames with a held-out check
-# (chosen on the even frames, scored on the odd ones and the other way round; docs/benchmarks.md).
+# of being right, and the shares below. THIN_HIT_SHARE, BOX_SHARE, CENTER_SPACING_FACTOR,
+# CENTER_UNSEEN_SHARE, HEADING_SHARE and RIGID_SPARSE_SHARE were chosen on the 18 labelled
+# KITTI frames with a held-out check (chosen on the even frames, scored on the odd ones and
+# the other way round; docs/benchmarks.md), shape.HEADING_SUPPORT on all 18; BOX_SHARE and
+# RIGID_SPARSE_SHARE were chosen again (0.025 and 1 before) once the heading term explained
+# part of what they covered.
 RANGE_NOISE_M = 0.02
 SPACING_SHARE = 0.25
 DEPTH_SHARE = 0.25
@@ -62,11 +70,18 @@ OCCLUDER_SHARE = 0.1
 PERSON_SHARE = 0.2  # of a person's box width: where the limbs are
 RIGID_SHARE = 0.005  # of a rigid object's length: its near face is seen
 THIN_HIT_SHARE = 1 / 20  # of a rider's points that fall on its thin parts (wheels, bars)
-BOX_SHARE = 0.025  # of the class's footprint: where a detector box's sides put it
+BOX_SHARE = 0.015  # of the class's footprint: where a detector box's sides put it
 # The centre's own terms: the heading (the point spacing over the object's size, times this
 # factor, of its length) and this share of the depth the points do not cover.
 CENTER_SPACING_FACTOR = 1.5
 CENTER_UNSEEN_SHARE = 0.15
+# The heading term: HEADING_SHARE of the largest change of the distance over the headings
+# the points support about as well as the best (lidarcam.fusion.shape.heading_spread) is its
+# 1-sigma (about the standard deviation of a uniform spread over it, 0.29).
+HEADING_SHARE = 0.3
+# A rigid object's box holds glass and tyres that return few points: this share of its point
+# deficit counts as missing surface (all of a person's).
+RIGID_SPARSE_SHARE = 0.75
 
 REASONS = {
     "partial": "partial box at the image border",
@@ -78,6 +93,7 @@ REASONS = {
     "completion": "object mostly unseen",
     "thin": "thin parts unseen",
     "box": "detector box placement",
+    "heading": "heading ambiguous",
 }
 
 
@@ -99,6 +115,9 @@ class ObjectDiagnostics:
         shared: most of its points also lie in an overlapping box (one cluster, two boxes).
         box_score: the box's score: 1 (labels, boxes given without a score) = an exact box;
             below 1 (or not a number) = a detector's box, whose sides may be off.
+        heading_spread_m: the largest change of the distance over the headings the points
+            support about as well as the best (:func:`lidarcam.fusion.shape.heading_spread`;
+            0 = not measured).
     """
 
     n_points: int
@@ -113,6 +132,7 @@ class ObjectDiagnostics:
     range_spread_m: float = 0.0
     shared: bool = False
     box_score: float = 1.0
+    heading_spread_m: float = 0.0
 
     def to_json(self) -> dict:
         return {
@@ -145,6 +165,7 @@ def error_terms(diag: ObjectDiagnostics, prior: ClassPrior) -> dict[str, float]:
         "ambiguous": 0.0,
         "depth": 0.0,
         "sparse": 0.0,
+        "heading": 0.0 if person else HEADING_SHARE * diag.heading_spread_m,
     }
     if np.isfinite(diag.runner_up_gap_m) and diag.runner_up_ratio > 0:
         rho = min(diag.runner_up_ratio, 1.0) ** AMBIGUITY_POWER
@@ -159,7 +180,7 @@ def error_terms(diag: ObjectDiagnostics, prior: ClassPrior) -> dict[str, float]:
     terms["depth"] = DEPTH_SHARE * r * (1.0 - np.exp(-excess))
     if diag.expected_points > 0:
         deficit = max(1.0 - diag.n_points / diag.expected_points, 0.0)
-        terms["sparse"] = deficit * spacing_m
+        terms["sparse"] = deficit * spacing_m * (1.0 if person else RIGID_SPARSE_SHARE)
     return terms
 
 

@@ -6,8 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lidarcam.errors import DataError
 from lidarcam.fusion.priors import class_prior
-from lidarcam.fusion.shape import TORSO_DEPTH_M, ground_basis, nearest_range_m, object_box
+from lidarcam.fusion.shape import (
+    TORSO_DEPTH_M,
+    ground_basis,
+    heading_spread,
+    nearest_range_m,
+    object_box,
+)
 
 UP = np.array([0.0, 0.0, 1.0])  # a LiDAR-like reference frame: x forward, y left, z up
 GROUND_Z = -1.7
@@ -74,3 +81,44 @@ def test_unknown_ground_uses_the_class_height(rng):
     )
     centre, _ = object_box(points, prior, ground_basis(UP), None)
     assert centre[2] == pytest.approx(top - prior.height_m / 2, abs=0.05)
+
+
+# ---------------------------------------------------------------- heading spread
+CAR = class_prior("Car")
+PERSON = class_prior("Pedestrian")
+
+
+def _segment(a, b, n):
+    return np.asarray(a, float) + np.linspace(0.0, 1.0, n)[:, None] * np.subtract(b, a)
+
+
+GROUND_XY = np.eye(3)  # x, y horizontal, z up
+
+
+def test_a_clean_l_shape_supports_one_heading():
+    """A car's rear face and side, seen diagonally: one heading fits, the distance is fixed."""
+    rng = np.random.default_rng(3)
+    corner = np.array([12.0, 3.0, 0.5])
+    points = np.vstack(
+        [_segment(corner, corner + [0, 1.8, 0], 40), _segment(corner, corner + [4.0, 0, 0], 80)]
+    )
+    points[:, :2] += rng.normal(0.0, 0.01, (len(points), 2))
+    assert heading_spread(points, GROUND_XY, CAR) < 0.02
+
+
+def test_points_that_fit_every_heading_leave_the_distance_open():
+    """A ring fits every heading alike; the nearest point of the rectangle spanning it moves
+    between a face (15 - r) and a corner (15 - r * sqrt 2) as the heading turns: from any
+    best heading, at least half that change and at most all of it."""
+    a = np.radians(np.arange(0.0, 360.0, 2.0))
+    ring = np.c_[15 + 0.9 * np.cos(a), 0.9 * np.sin(a), np.zeros_like(a)]
+    change = 0.9 * (np.sqrt(2) - 1)
+    assert change / 2 - 0.01 <= heading_spread(ring, GROUND_XY, CAR) <= change + 0.01
+    # people have no rectangle (they face the sensor), nor have two points one
+    assert heading_spread(ring, GROUND_XY, PERSON) == 0.0
+    assert heading_spread(ring[:2], GROUND_XY, CAR) == 0.0
+
+
+def test_heading_spread_checks_its_points():
+    with pytest.raises(DataError, match=r"expected an \(N, 3\) array, got shape \(5, 2\)"):
+        heading_spread(np.zeros((5, 2)), GROUND_XY, CAR)

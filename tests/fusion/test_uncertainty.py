@@ -8,7 +8,9 @@ import pytest
 
 from lidarcam.fusion.priors import class_prior
 from lidarcam.fusion.uncertainty import (
+    HEADING_SHARE,
     REASONS,
+    RIGID_SPARSE_SHARE,
     ObjectDiagnostics,
     error_terms,
     object_sigmas,
@@ -50,6 +52,7 @@ def test_a_clean_near_car_is_certain_and_reliable():
         ({"runner_up_ratio": 0.95, "runner_up_gap_m": 4.0}, "ambiguous"),
         ({"log_depth_ratio": 0.8}, "depth"),
         ({"n_points": 30}, "sparse"),
+        ({"heading_spread_m": 0.3}, "heading"),
     ],
 )
 def test_each_term_grows_with_its_cause(change, term):
@@ -122,3 +125,19 @@ def test_one_face_seen_leaves_the_centre_less_certain():
     along = object_sigmas(_with(range_spread_m=CAR.length_m), CAR)
     assert rear[0] == pytest.approx(along[0])
     assert rear[1] > along[1] + 0.2
+
+
+def test_the_heading_term_is_a_rigid_objects_own():
+    spread = _with(heading_spread_m=0.4)
+    assert error_terms(spread, CAR)["heading"] == pytest.approx(HEADING_SHARE * 0.4)
+    assert error_terms(spread, PERSON)["heading"] == 0.0
+    sigma, _, terms = object_sigmas(_with(heading_spread_m=4.0), CAR)
+    (reason,) = sigma_reasons(terms, sigma, 0.25)
+    assert reason.startswith(REASONS["heading"])
+
+
+def test_a_rigid_objects_point_deficit_counts_in_part():
+    """Glass and tyres return few points: part of a car's deficit is no missing surface."""
+    few = _with(n_points=30)
+    car, person = error_terms(few, CAR)["sparse"], error_terms(few, PERSON)["sparse"]
+    assert person > 0 and car == pytest.approx(RIGID_SPARSE_SHARE * person)

@@ -1,33 +1,27 @@
 """Predicted accuracy of the extrinsic for a set of captures, and the verdict built on it.
 
-The per-point noise of the joint problem (:mod:`.joint`) is not all there is: each capture
-also carries errors shared by all its rows (the LiDAR's view of the board shifted or tilted
-against the camera's: segmentation and edge bias, a range bias on the rings that cross it,
-the PnP pose's own error beyond the corners' noise). Treating its thousands of points as
-independent overstates what a capture tells. The noise model (:class:`NoiseModel`) is:
+Each capture carries errors shared by all its rows (the LiDAR's board shifted or tilted
+against the camera's: segmentation and edge bias, a range bias, the PnP pose's error beyond
+the corners' noise), so its points are not independent. The noise model (:class:`NoiseModel`):
 
 - per term (image px, plane / edge / corner m) independent noise, sigma from the residuals;
-- per capture a random relative pose of the LiDAR's board against the camera's, 6
-  components in the board frame (rotation about the board's x, y, z, rad; shift along them,
-  m; about / from the board centre), independent between captures, std per component
-  estimated from the captures (the maximum-likelihood fit of each capture's estimated
-  offset and its white-noise variance; floors :class:`PredictionSettings`);
-- common terms no number of captures averages away (``COMMON_NAMES``): a LiDAR range
-  offset along every ray, a depth scale of the camera's boards against the LiDAR's, an
-  offset along the board normal growing with the view angle; estimated from the captures'
-  offsets and counted as one error of that size (plus a floor each).
+- per capture a random relative pose of the LiDAR's board against the camera's, independent
+  between captures (``EFFECT_NAMES``: rotation about the board's x, y, z; shift along its x,
+  y and along the line of sight, PnP's weak direction and a range error's; about / from the
+  board centre), std per component the maximum-likelihood one of the captures' estimated
+  offsets given their white-noise variance (floors :class:`PredictionSettings`);
+- common terms no number of captures averages away (:mod:`.common_terms`: range offset,
+  depth scale, view-angle offset), fitted to the captures' offsets, counted by their shrunk
+  second moment (plus a floor each).
 
-The solver weights every row as independent (its own sigmas): the predicted covariance is
-the sandwich of that estimator under this noise, ``S^-1 (S + sum_k u_k Q u_k^T + C Sc
-C^T) S^-1``, with ``S`` the extrinsic's information with the board poses marginalised,
-``u_k`` how capture k's random offset moves the estimate, ``C`` how the common terms do and
-``Sc`` their covariance; then x ``inflation`` = nu / (nu - 2), nu = 6n - 9 (the offsets'
-variances come from 6n numbers less the fitted extrinsic and common terms). With the
-per-ring range corrections estimated (``rings``), each ring's correction is an unknown
-with its prior, marginalised (:mod:`.ring_information`). The solver's per-capture sigmas
-(``SolverSettings.capture_sigmas``) are not modelled. Every capture contributes additive terms
-(:class:`Information`), so adding a hypothetical capture is cheap (the planner's use:
-``predict_std(..., extra=[...])``).
+The solver weights every row as independent: the predicted covariance is the sandwich
+``S^-1 (S + sum_k u_k Q u_k^T + C Sc C^T) S^-1`` (``S`` the extrinsic's information, board
+poses marginalised; ``u_k`` how capture k's offset moves the estimate, ``C`` how the common
+terms do, ``Sc`` their moment) x ``inflation`` = nu / (nu - 2), nu = 6n - 9. With the
+per-ring range corrections estimated (``rings``), each ring's correction is an unknown with
+its prior, marginalised (:mod:`.ring_information`), and carries the range offset. Not
+modelled: the solver's per-capture sigmas. Captures add (:class:`Information`), so a
+hypothetical capture is cheap (the planner's ``predict_std(..., extra=[...])``).
 
 Order of the covariance: (rx, ry, rz, tx, ty, tz), rad about the camera axes and m (as
 :attr:`.extrinsic.ExtrinsicResult.covariance`).
@@ -45,6 +39,8 @@ from lidarcam.camera import CameraModel
 from lidarcam.errors import ConfigError
 from lidarcam.geometry import check_transform
 
+from .capture_offsets import EFFECT_NAMES, ml_variance, offset_columns
+from .common_terms import COMMON_NAMES, common_moment
 from .features import CaptureFeatures
 from .joint import JOINT_TERMS, joint_linearisation
 from .ring_information import embed_rings, ring_marginal_covariance, ring_row_shares
@@ -52,8 +48,6 @@ from .settings import PredictionSettings, SolverSettings
 
 METHOD = "predicted: noise model from the residuals, per-capture offsets, common terms"
 _LIDAR_TERMS = np.array([JOINT_TERMS.index(k) for k in ("plane", "edge", "corner")])
-COMMON_NAMES = ("range_offset_m", "depth_scale", "view_offset_m")
-EFFECT_NAMES = ("tilt_x_rad", "tilt_y_rad", "spin_rad", "shift_x_m", "shift_y_m", "offset_m")
 
 
 @dataclass(frozen=True)
@@ -89,13 +83,18 @@ class NoiseModel:
     Attributes:
         sigmas: per-row noise per term: "image" px, "plane", "edge", "corner" m.
         effect_std: (6,) std of the per-capture random offset (``EFFECT_NAMES``: rotation about
-            the board's x, y, z in rad, shift along them in m).
+            the board's x, y, z in rad, shift along its x, y and the line of sight in m).
         common_std: (3,) floor std of the common terms (``COMMON_NAMES``: a LiDAR range
             offset along every ray, m; a depth scale of the camera's boards against the
             LiDAR's, relative; an offset along the board normal of (1 - cos(view angle)) x
             this, m), counted on top of their estimate.
-        common: (3, 3) what the captures show of the common terms: the part of
-            g g^T (g: their estimate) beyond its own noise, or None.
+        common: (3, 3) what the captures show of the common terms: their estimate's second
+            moment shrunk by what its noise alone gives (:func:`.common_terms.common_moment`),
+            or None.
+        common_estimate, common_estimate_cov: (3,) that estimate and (3, 3) its covariance.
+        sight_ref_var: the sight component's ``effect_std`` is for a capture of this
+            image-only variance along the sight line (m^2); a capture's scales with its own
+            (:mod:`.capture_offsets`; None: the same for all).
         inflation: variance factor for the small sample the effects were estimated from.
         n_captures: captures it was estimated from.
     """
@@ -106,6 +105,9 @@ class NoiseModel:
     inflation: float
     n_captures: int
     common: np.ndarray | None = None
+    common_estimate: np.ndarray | None = None
+    common_estimate_cov: np.ndarray | None = None
+    sight_ref_var: float | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -115,6 +117,7 @@ class NoiseModel:
             "common_estimated_std": None
             if self.common is None
             else dict(zip(COMMON_NAMES, (float(v) for v in np.sqrt(np.diag(self.common))))),
+            "sight_reference_var_m2": None if self.sight_ref_var is None else self.sight_ref_var,
             "inflation": float(self.inflation),
             "n_captures": int(self.n_captures),
         }
@@ -131,20 +134,7 @@ class _CaptureBlock:
     r: np.ndarray  # (m,) whitened residuals
     term: np.ndarray  # (m,)
     A_r: np.ndarray | None = None  # (m, R) the ring corrections' columns (with rings)
-
-
-def _effect_map(R_cam_board: np.ndarray, t_cam_board: np.ndarray, centre_b: np.ndarray):
-    """(6, 6) board-pose parameters (rotation about the board origin in camera axes,
-    translation in the camera frame) of a relative offset given in the board frame about the
-    board centre ``centre_b`` (3,): rotation w_b, shift s_b."""
-    M = np.zeros((6, 6))
-    M[:3, :3] = R_cam_board
-    c = R_cam_board @ centre_b  # board centre from its origin, camera axes
-    # a point X moves by w x (X - t - c) + R s = w x (X - t) + (c x w + R s)
-    cx = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
-    M[3:, :3] = cx @ R_cam_board
-    M[3:, 3:] = R_cam_board
-    return M
+    sight_var: float = float("nan")  # image-only white variance along the line of sight
 
 
 @dataclass
@@ -186,15 +176,10 @@ def _blocks(lin: _Linear, board: Board, ring_cols=None) -> list[_CaptureBlock]:
         A_b = A[:, 6 + 6 * k : 12 + 6 * k]
         lidar = np.isin(lin.row_term[rows], _LIDAR_TERMS)
         R, t = lin.R_cam_board[k], lin.t_cam_board[k]
-        D = (A_b @ _effect_map(R, t, centre_b)) * lidar[:, None]
-        centre = t + R @ centre_b
-        # a depth scale s: the camera's board at (1 + s) its distance, the LiDAR's where it is
-        a_s = (A_b[:, 3:] @ -centre) * lidar
-        # an offset along the normal growing with the view angle: (1 - cos) metres
-        cos_view = abs(float(R[:, 2] @ centre)) / max(float(np.linalg.norm(centre)), 1e-9)
-        a_v = D[:, 5] * (1.0 - cos_view)
+        D, a_s, a_v, sight_var = offset_columns(A_b, lidar, R, t, centre_b)
         G = np.column_stack([A[:, -1], a_s, a_v])
         blk = _CaptureBlock(A[:, :6], A_b, G, D, lin.residuals[rows], lin.row_term[rows])
+        blk.sight_var = sight_var
         if ring_cols is not None:  # the range column, split by ring (corners: by share)
             blk.A_r = A[:, -1:] * ring_cols[k]
         out.append(blk)
@@ -244,8 +229,8 @@ class Information:
     def covariance(self, noise: NoiseModel) -> np.ndarray:
         """(6, 6) predicted covariance of the extrinsic under ``noise`` (with rings: the
         rings' priors added, the rings marginalised)."""
-        floors = np.asarray(noise.common_std, dtype=np.float64)
-        extra = self.UQU + (self.C * floors**2) @ self.C.T
+        # (with rings: C's ring rows let the corrections take up a common range offset)
+        extra = self.UQU + (self.C * np.asarray(noise.common_std) ** 2) @ self.C.T
         if noise.common is not None:  # the common terms as estimated (jointly: correlated)
             extra = extra + self.C @ noise.common @ self.C.T
         if self.ring_ids:  # the rings' priors added, the rings marginalised
@@ -265,7 +250,6 @@ def _information(
 ) -> Information:
     """The additive terms of ``blocks``; with ``ring_ids``, over the extrinsic and the rings
     (the blocks' ``A_r``), ``prior``: ``ring_prior_m``, ``ring_mean_sigma_m``."""
-    Q = np.diag(np.asarray(noise.effect_std, dtype=np.float64) ** 2)
     p = 6 + len(ring_ids)
     S, UQU, C = np.zeros((p, p)), np.zeros((p, p)), np.zeros((p, len(COMMON_NAMES)))
     for b in blocks:
@@ -275,7 +259,7 @@ def _information(
         K = np.linalg.solve(H_bb + 1e-12 * np.eye(6), H_eb.T).T  # H_eb H_bb^-1
         S += A_e.T @ A_e - K @ H_eb.T
         u = A_e.T @ b.D - K @ (b.A_b.T @ b.D)
-        UQU += u @ Q @ u.T
+        UQU += (u * _offset_variance(noise, b.sight_var)) @ u.T
         C += A_e.T @ b.G - K @ (b.A_b.T @ b.G)
     return Information(S, UQU, C, len(blocks), tuple(int(r) for r in ring_ids), **prior)
 
@@ -317,17 +301,14 @@ def capture_information(
     return _information(_blocks(lin, board, cols), noise, tuple(ids), **prior)
 
 
-def _ml_variance(est: np.ndarray, var: np.ndarray) -> float:
-    """Maximum-likelihood s^2 >= 0 of est_k ~ N(0, s^2 + var_k)."""
-    ok = np.isfinite(est) & np.isfinite(var) & (var > 0)
-    est, var = est[ok], var[ok]
-    if est.size == 0:
-        return 0.0
-    scale = max(float(np.sqrt(np.median(est**2 + var))), 1e-12)
-    grid = np.r_[0.0, scale**2 * np.logspace(-6, 2, 161)]
-    tot = var[None, :] + grid[:, None]
-    ll = -0.5 * (np.log(tot) + est[None, :] ** 2 / tot).sum(axis=1)
-    return float(grid[int(np.argmax(ll))])
+def _offset_variance(noise: NoiseModel, sight_var: float) -> np.ndarray:
+    """(6,) a capture's offset variances: the sight component's scaled by the capture's
+    image-only variance along the sight line over the captures' median."""
+    q = np.asarray(noise.effect_std, dtype=np.float64) ** 2
+    ref = noise.sight_ref_var
+    if ref is not None and np.isfinite(sight_var) and sight_var > 0:
+        q = np.r_[q[:5], q[5] * sight_var / ref]
+    return q
 
 
 def _default_sigmas(captures, solver: SolverSettings, sigmas: dict | None) -> dict:
@@ -358,8 +339,9 @@ def estimate_noise(
     rows' leverage (twice, starting from ``sigmas``: the fit's, else the solver's defaults).
     The common terms (``COMMON_NAMES``) are fitted to the captures' offsets
     (generalised least squares, with the extrinsic's 6), and each offset component's std is
-    the maximum-likelihood one of what is left (x 6n / (6n - 8): the fitted terms), not below
-    the settings' floors; the common terms' std is their estimate, not below the floors.
+    the maximum-likelihood one of what is left (x 6n / (6n - 9): the fitted terms), not below
+    the settings' floors; the common terms count by their estimate's shrunk second moment
+    (:func:`.common_terms.common_moment`) plus the floors.
     """
     s = settings or PredictionSettings()
     T = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
@@ -386,7 +368,7 @@ def estimate_noise(
                 new[name] = max(mad * sig[name], floors[name])
         sig = new
         blocks, fits = _local_fits(captures, T, camera, board, sig, s)
-    est, var, offsets, common, n = _offsets(blocks, fits, s)
+    est, var, offsets, (g, cov_g), n, ref = _offsets(blocks, fits, s)
     floor = np.array(
         [np.radians(s.capture_tilt_floor_deg)] * 3 + [s.capture_shift_floor_m] * 3, dtype=float
     )
@@ -396,7 +378,8 @@ def estimate_noise(
     nu = 6 * n - 6 - len(COMMON_NAMES)
     inflation = nu / (nu - 2) if nu > 4 else 3.0
     floors = (s.range_offset_std_m, s.scale_floor, s.view_offset_floor_m)
-    return NoiseModel(sig, effect, floors, float(inflation), n, common)
+    common = common_moment(g, cov_g)
+    return NoiseModel(sig, effect, floors, float(inflation), n, common, g, cov_g, ref)
 
 
 def _local_fits(captures, T, camera, board, sig, s: PredictionSettings):
@@ -430,20 +413,23 @@ def _offsets(blocks, fits, s: PredictionSettings):
         H = L.T @ L
         Hbb = H[:6, :6] + 1e-12 * np.eye(6)
         info.append(H[6:, 6:] - H[6:, :6] @ np.linalg.solve(Hbb, H[:6, 6:]))
+    sv = np.array([b.sight_var for b in blocks])
+    ok = np.isfinite(sv) & (sv > 0)
+    ref = float(np.median(sv[ok])) if ok.any() else None
+    wt = np.ones((n, 6))  # per capture the weight of each component's variance
+    if ref is not None:
+        wt[ok, 5] = sv[ok] / ref
     Q = np.zeros(6)
     p = 6 + len(COMMON_NAMES)
     for _ in range(3):
-        W = [I @ np.linalg.inv(np.eye(6) + np.diag(Q) @ I) for I in info]
+        W = [I @ np.linalg.inv(np.eye(6) + np.diag(Q * w) @ I) for I, w in zip(info, wt)]
         M = sum(f.T @ w @ f for f, w in zip(F, W))
         g = -np.linalg.lstsq(M, sum(f.T @ w @ e for f, w, e in zip(F, W, est)), rcond=1e-10)[0]
         left = est + np.array([f @ g for f in F])
         dof = 6 * n / max(6 * n - p, 1)  # the fitted common terms and extrinsic
-        Q = np.array([_ml_variance(left[:, j], var[:, j]) for j in range(6)]) * dof
-    # g g^T less its noise (the common block of M^-1, the extrinsic marginalised)
-    cov_g = np.linalg.pinv(M, rcond=1e-10)[6:, 6:]
-    w, V = np.linalg.eigh(np.outer(g[6:], g[6:]) - cov_g)
-    common = (V * np.clip(w, 0, None)) @ V.T
-    return left, var, Q, common, n
+        Q = np.array([ml_variance(left[:, j], var[:, j], wt[:, j]) for j in range(6)]) * dof
+    # the common terms' estimate and its covariance (the extrinsic marginalised)
+    return left, var, Q, (g[6:], np.linalg.pinv(M, rcond=1e-10)[6:, 6:]), n, ref
 
 
 def predict_std(

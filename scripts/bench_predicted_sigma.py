@@ -7,17 +7,19 @@ fit's statistical one and the jackknife (>= 4 used captures). Calibrated: 0.7-1.
 Per (seed, camera) the 20 board poses and images are the same for both LiDARs
 (``pose_fov="common"``): the images are rendered and detected once; per LiDAR the sweeps are
 simulated and the boards detected once (guided as in the pipeline), then every n solves from
-the first n captures. The detected features are cached (``--cache DIR``) so that a second run
-(other prediction settings) only re-solves.
+the first n captures. The detected features and the fits are cached (``--cache DIR``:
+``seedS_CAMERA.pkl``, ``seedS_CAMERA_solved.pkl``) so that a second run (other prediction
+settings) only re-predicts; after a change of the detectors delete the folder, after a
+change of the solver pass ``--resolve`` (the fits are redone, the features kept).
 
 Usage:
     .venv/bin/python scripts/bench_predicted_sigma.py [--seeds 20] [--out bench_pred]
-        [--cache DIR] [--half even|odd|all]
+        [--cache DIR] [--resolve] [--half even|odd|all]
 
 Writes OUT/bench_predicted_sigma.json and OUT/bench_predicted_sigma.md and prints the
-markdown. Measured on the shared 2-core machine: rendering and detection ~25-30 s CPU
-(~2 min wall) per seed and camera (``--detect-only`` fills the cache and stops); the table
-from a full cache: 22 s wall, 15 s CPU for 20 seeds.
+markdown. Measured on the shared 2-core machine: rendering and detection ~21 s CPU per seed
+and camera (``--detect-only`` fills the cache and stops: 858 s CPU, 1207 s wall for 20
+seeds); the table from a full cache: 22-24 s CPU (27-61 s wall) for 20 seeds.
 """
 
 from __future__ import annotations
@@ -207,6 +209,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path("bench_pred"))
     ap.add_argument("--cache", type=Path, default=None, help="folder of cached features")
     ap.add_argument("--half", choices=("all", "even", "odd"), default="all")
+    ap.add_argument("--resolve", action="store_true", help="redo the cached fits")
     ap.add_argument("--lidars", default=",".join(LIDARS))
     ap.add_argument("--cameras", default=",".join(CAMERAS))
     ap.add_argument(
@@ -243,7 +246,7 @@ def main() -> int:
                     _write_atomic(path, pickle.dumps(cached))
             solved = {}
             spath = args.cache / f"seed{seed}_{camera}_solved.pkl" if args.cache else None
-            if spath is not None and spath.exists():
+            if spath is not None and spath.exists() and not args.resolve:
                 solved = pickle.loads(spath.read_bytes())
             if any(lidar not in solved for lidar in lidars):
                 for lidar in lidars:

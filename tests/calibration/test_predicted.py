@@ -9,8 +9,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from synthetic_features import BOARD, CAMERA, T_TRUE, make_captures, ring_ids
+from synthetic_features import BOARD, CAMERA, T_TRUE, biased, make_captures, ring_ids
 
+from lidarcam.calibration.capture_offsets import ml_variance
+from lidarcam.calibration.common_terms import common_moment
 from lidarcam.calibration.features import CaptureFeatures
 from lidarcam.calibration.predicted import PredictedStd, estimate_noise, predict_std
 from lidarcam.calibration.settings import CalibrationSettings, PredictionSettings
@@ -34,9 +36,22 @@ def test_noise_model_from_the_residuals(noise):
     # 1 cm range-like noise on the synthetic points: the plane sigma is about that
     assert 0.006 < d["sigmas"]["plane"] < 0.014
     assert set(d["capture_offset_std"]) == {
-        "tilt_x_rad", "tilt_y_rad", "spin_rad", "shift_x_m", "shift_y_m", "offset_m"
+        "tilt_x_rad", "tilt_y_rad", "spin_rad", "shift_x_m", "shift_y_m", "sight_m"
     }  # fmt: skip
     assert noise.n_captures == 12 and 1.0 < noise.inflation < 1.1
+    assert d["sight_reference_var_m2"] > 0
+
+
+def test_offset_variance_by_maximum_likelihood():
+    """est_k ~ N(0, s^2 w_k + var_k): s^2 back from 4000 draws, per-capture weights (the
+    sight offset's: its image-only variance) included."""
+    rng = np.random.default_rng(3)
+    w = rng.uniform(0.2, 5.0, 4000)
+    var = rng.uniform(0.5, 2.0, 4000) * 1e-6
+    est = rng.normal(0.0, np.sqrt(4e-6 * w + var))
+    assert abs(ml_variance(est, var, w) / 4e-6 - 1) < 0.1
+    assert ml_variance(rng.normal(0.0, np.sqrt(var)), var) < 0.3e-6  # white only: ~0
+    assert ml_variance(np.zeros(0), np.zeros(0)) == 0.0
 
 
 def test_predicted_std_shrinks_with_more_captures(captures, noise):
@@ -81,6 +96,35 @@ def test_ring_unknowns_add_their_uncertainty(captures, noise):
     assert (more.translation_m < with_r.translation_m).all()
     with pytest.raises(ConfigError, match="capture_information: 2 ring arrays for 6 captures"):
         predict_std(caps, T_TRUE, CAMERA, BOARD, noise=noise, rings=rings[:2])
+
+
+def test_common_terms_count_only_beyond_their_noise():
+    """The common terms' estimate counts by its second moment less what its noise alone
+    gives (along the estimate only); ``keep`` leaves terms out (rows and columns 0)."""
+    cov = np.diag([0.002, 0.0004, 0.002]) ** 2
+    sd = np.sqrt(np.diag(cov))
+    assert np.all(common_moment(sd * [1.0, -0.5, 0.8], cov) == 0)  # z^2 = 1.9 < 3: noise
+    g = sd * [10.0, 0.0, 0.0]  # z^2 = 100: (1 - 3 / 100) g g^T
+    assert np.allclose(common_moment(g, cov), 0.97 * np.outer(g, g))
+    kept = common_moment(sd * [10.0, 3.0, 0.0], cov, keep=(1, 2))  # z^2 = 9 over 2 terms
+    assert np.all(kept[0] == 0) and np.all(kept[:, 0] == 0)
+    assert np.isclose(kept[1, 1], (1 - 2 / 9) * (3 * sd[1]) ** 2)
+    assert common_moment(None, cov) is None
+
+
+def test_a_common_range_offset_the_captures_show(captures):
+    """Every range 1 cm long: the noise model finds the offset and tz's predicted std grows
+    to about it (no number of captures averages it away); with the per-ring corrections
+    estimated their mean is that offset: not counted twice."""
+    off = [biased(c, np.full(8, 0.01)) for c in captures]
+    nb = estimate_noise(off, T_TRUE, CAMERA, BOARD)
+    assert 0.006 < nb.common_estimate[0] < 0.012
+    base = predict_std(captures, T_TRUE, CAMERA, BOARD)
+    p = predict_std(off, T_TRUE, CAMERA, BOARD, noise=nb)
+    assert p.translation_m[2] > 4 * base.translation_m[2] and p.translation_m[2] > 0.005
+    rings = [ring_ids(c) for c in off]
+    pr = predict_std(off, T_TRUE, CAMERA, BOARD, noise=nb, rings=rings)
+    assert pr.translation_m[2] < 0.4 * p.translation_m[2]
 
 
 def _no_corners(c: CaptureFeatures) -> CaptureFeatures:

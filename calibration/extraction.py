@@ -40,6 +40,7 @@ class CaptureOutcome:
     cloud: object | None = None  # the PointCloud, kept for the second LiDAR pass and overlays
     image_board: object | None = None  # the ImageBoard when the image side succeeded
     seconds: float = 0.0
+    note: str | None = None  # how the features were found when not the usual way
 
 
 def unexpected(exc: Exception, where: str) -> str:
@@ -358,24 +359,80 @@ def lidar_outcomes(image_outcomes, clouds, camera, board, settings) -> list[Capt
 
 def second_pass(outcomes, T_cam_lidar, board, settings) -> int:
     """Re-detect every capture's LiDAR board guided by ``T_cam_lidar`` (a solution from
-    many captures): captures detected before the first guess, or on the wrong object, get
-    the same guided treatment as the rest; a board not found where the image and the
-    solution put it is reported as such (no whole-sweep fallback). Returns how many
-    captures changed."""
+    many captures), as the captures detected before the first guess or on a wrong object.
+    A board not found where the image and the solution put it (a solution a few cm / deg
+    off) falls back to the whole sweep. With fewer than half (and than 3) found, the
+    solution is not trusted (a wrong board pulled it off): each capture keeps its earlier
+    board. Then, whatever the solution, a board the others contradict (:func:`rigid_mismatch_m`
+    beyond ``settings.guide_margin_m``, with 2+ others) is dropped. Fallbacks are said in
+    the capture's ``note`` and the log. Returns how many captures changed."""
     T_lidar_cam = invert_transform(T_cam_lidar)
-    changed = 0
+    before = {}
     for o in outcomes:
         if o.image_board is None or o.cloud is None:
             continue
-        before = o.features
+        before[id(o)] = (o.features, o.reason)
+        o.note = None
         lidar_side(o, board, settings, T_lidar_cam, fallback=False)
-        after = o.features
-        if (before is None) != (after is None) or (
-            before is not None
-            and np.linalg.norm(after.lidar.center_lidar - before.lidar.center_lidar) > 1e-3
+    tried = [o for o in outcomes if id(o) in before]
+    n_found = sum(o.features is not None for o in tried)
+    trusted = n_found >= min(3, (len(tried) + 1) // 2)
+    missed = {id(o): o.reason for o in tried if o.features is None}
+    for o in tried:
+        guided_reason = o.reason
+        if not trusted:
+            o.features, o.reason = before[id(o)]
+            if o.features is not None:
+                o.note = f"earlier board kept (the guided search found {n_found} of {len(tried)})"
+        elif o.features is None and guided_reason.startswith("LiDAR: "):
+            lidar_side(o, board, settings, None)  # the whole sweep
+            if o.features is None:
+                o.reason = guided_reason
+            else:
+                o.note = f"whole-sweep board (the guided search: {guided_reason[7:]})"
+        if o.note:
+            log.info("%s: %s", o.id, o.note)
+    kept = [o for o in tried if o.features is not None]
+    feats = [o.features for o in kept]
+    for k, o in enumerate(kept):
+        m = rigid_mismatch_m(o.features, feats[:k] + feats[k + 1 :]) if len(kept) > 2 else None
+        if m is not None and m > settings.guide_margin_m:
+            o.features, o.note = None, None
+            o.reason = f"LiDAR: the board is {m:.2f} m off where the other captures put it" + (
+                f" (the guided search: {missed[id(o)][7:]})" if missed.get(id(o)) else ""
+            )
+    changed = 0
+    for o in tried:
+        prev, after = before[id(o)][0], o.features
+        if (prev is None) != (after is None) or (
+            prev is not None
+            and np.linalg.norm(after.lidar.center_lidar - prev.lidar.center_lidar) > 1e-3
         ):
             changed += 1
     return changed
+
+
+def rigid_mismatch_m(features: CaptureFeatures, others) -> float | None:
+    """How far (m) a capture's LiDAR board is from where the ``others`` (CaptureFeatures)
+    put it, whatever the extrinsic (a rigid transform keeps distances): per other board,
+    the largest LiDAR-camera difference of the centres' distance and of each centre's
+    offset along the other's normal; the lower median of those (of two: the smaller, so
+    one wrong board does not condemn a good one). None without others."""
+    if not others:
+        return None
+    cl, cc = features.lidar.center_lidar, features.image.center_cam
+    nl, nc = features.lidar.normal_lidar, features.image.normal_cam
+    gaps = []
+    for f in others:
+        dl, dc = cl - f.lidar.center_lidar, cc - f.image.center_cam
+        gaps.append(
+            max(
+                abs(np.linalg.norm(dl) - np.linalg.norm(dc)),
+                abs(abs(dl @ f.lidar.normal_lidar) - abs(dc @ f.image.normal_cam)),
+                abs(abs(dl @ nl) - abs(dc @ nc)),
+            )
+        )
+    return float(np.sort(gaps)[(len(gaps) - 1) // 2])
 
 
 def _guess(outcomes, camera, board, settings) -> np.ndarray | None:

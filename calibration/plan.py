@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -41,6 +41,7 @@ from lidarcam.geometry import check_transform, invert_transform, make_transform,
 from .features import CaptureFeatures
 from .plan_features import (
     ScanPattern,
+    axis_rotation,
     board_outline,
     canonical_from_plan,
     detection_weight,
@@ -85,6 +86,10 @@ class PlanSettings:
         reliable_rings, reliable_ring_points, weight_power: a candidate's information is
             discounted when fewer rings (or returns per ring) cross it
             (:func:`.plan_features.detection_weight`; weight_power 0: no discount).
+        rank_common_estimate: rank the candidates with the common terms (range offset,
+            depth scale, view offset) as the captures estimate them; default False: at
+            their floors (from few captures that estimate is mostly noise, and chasing it
+            drew the plan to far, sparsely hit boards). The reported std use the estimate.
     """
 
     n_poses: int = 3
@@ -104,6 +109,7 @@ class PlanSettings:
     reliable_rings: int = 8
     reliable_ring_points: int = 10
     weight_power: float = 2.0
+    rank_common_estimate: bool = False
     seed: int = 0
 
     def __post_init__(self):
@@ -127,14 +133,6 @@ class PlanSettings:
 # ---------------------------------------------------------------- candidates
 
 
-def _axis_rotation(axis: int, angle_rad: float) -> np.ndarray:
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    R = np.eye(3)
-    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
-    return R
-
-
 def _candidate_grid(camera: CameraModel, s: PlanSettings) -> list[np.ndarray]:
     """T_cam_board (plan frame) of a grid of board poses: image positions x distances x
     tilts (about the board's vertical and horizontal axes) x turns in its plane."""
@@ -155,12 +153,12 @@ def _candidate_grid(camera: CameraModel, s: PlanSettings) -> list[np.ndarray]:
             for d in distances:
                 for a in tilts:
                     for b in tilts:
-                        R_tilt = _axis_rotation(1, a) @ _axis_rotation(0, b)
+                        R_tilt = axis_rotation(1, a) @ axis_rotation(0, b)
                         if np.degrees(np.arccos(np.clip(R_tilt[2, 2], -1, 1))) > s.max_tilt_deg:
                             continue
                         for c in turns:
                             out.append(
-                                make_transform(R_face @ R_tilt @ _axis_rotation(2, c), d * ray)
+                                make_transform(R_face @ R_tilt @ axis_rotation(2, c), d * ray)
                             )
     return out
 
@@ -398,8 +396,10 @@ def plan_next_poses(
     infos = [capture_information([f], T_cam_lidar, camera, board, noise, prediction) for f in feats]
     infos = [discounted(i, detection_weight(f, *rel)) for i, f in zip(infos, feats)]
 
-    def std_of(info) -> tuple[np.ndarray, np.ndarray]:
-        p = PredictedStd.from_covariance(info.covariance(noise))
+    ranking = noise if s.rank_common_estimate else replace(noise, common=None)
+
+    def std_of(info, model=noise) -> tuple[np.ndarray, np.ndarray]:
+        p = PredictedStd.from_covariance(info.covariance(model))
         return np.asarray(p.translation_m), np.asarray(p.rotation_deg)
 
     now = std_of(base)
@@ -414,7 +414,7 @@ def plan_next_poses(
         if not free:
             log.info("plan: no candidate left that differs enough from the chosen poses")
             break
-        zs = np.array([_normalised(std_of(total + infos[i]), s) for i in free])
+        zs = np.array([_normalised(std_of(total + infos[i], ranking), s) for i in free])
         best = free[_best(zs, s.tie_tolerance)]
         chosen.append(best)
         total = total + infos[best]

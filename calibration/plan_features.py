@@ -311,6 +311,15 @@ def discounted(info: Information, weight: float) -> Information:
     return Information(info.S * weight, info.UQU * weight**2, info.C * weight, info.n)
 
 
+def axis_rotation(axis: int, angle_rad: float) -> np.ndarray:
+    """(3, 3) rotation by ``angle_rad`` about axis 0 (x), 1 (y) or 2 (z)."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R = np.eye(3)
+    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+    return R
+
+
 def facing_rotation(direction_cam: np.ndarray) -> np.ndarray:
     """R_cam_board of a board whose z points along ``direction_cam`` (unit) with its x kept
     level (in the camera's x-z plane as far as possible)."""

@@ -6,10 +6,15 @@ first 3 are calibrated, :func:`lidarcam.calibration.plan_next_poses` proposes th
 (``dataclasses.replace(sim, poses_T_cam_board=...)``, its own noise streams) and the
 calibration is repeated with 3 random + the first m planned (m = 1 .. n), against 3 .. 12
 random. Every calibration is the library's (image and LiDAR sides on the rendered image and
-swept cloud, the guided second pass, the joint solve). Writes ``OUT/bench_plan.json``,
-``OUT/bench_plan.png`` (error against the number of captures) and prints a markdown table.
+swept cloud, the guided second pass, the joint solve). Logs, per planned capture, how many
+boards the solve used and the translation std the plan predicted against the fit's. Writes
+``OUT/bench_plan.json``, ``OUT/bench_plan.png`` (error against the number of captures) and
+prints a markdown table and, at 6 captures, median, worst and seeds within 1 cm / 0.2 deg.
 
-    nice -n 10 .venv/bin/python scripts/bench_plan.py --seeds 0 1 2 3 4 --out /tmp/bench_plan
+    nice -n 15 .venv/bin/python scripts/bench_plan.py --seeds 0 1 2 3 4 --out /tmp/bench_plan
+    # the cheap run of the 6-capture numbers only:
+    nice -n 15 .venv/bin/python scripts/bench_plan.py --seeds 0 1 2 3 4 --n-planned 3 \
+        --random-counts 3 6 --out /tmp/bench_plan6
 """
 
 from __future__ import annotations
@@ -39,7 +44,13 @@ def calibrate_outcomes(outcomes, camera, board, settings):
 
 
 def run_seed(
-    seed: int, n_random: int, n_planned: int, noise_m: float, log, plan_overrides=None
+    seed: int,
+    n_random: int,
+    n_planned: int,
+    noise_m: float,
+    log,
+    plan_overrides=None,
+    random_counts=None,
 ) -> dict:
     from lidarcam.calibration import (
         CalibrationSettings,
@@ -73,8 +84,18 @@ def run_seed(
         dt, dr = transform_difference(res.T_cam_lidar, sim.T_cam_lidar)
         return (float(dt), float(dr)), (res, good), None
 
+    def used_and_predicted(fit, n):
+        """(captures used of n, the failed ones' reasons, predicted std after the fit)."""
+        from lidarcam.calibration.predicted import estimate_noise, predict_std
+
+        res, good = fit
+        feats = [good[i].features for i in res.used]
+        noise = estimate_noise(feats, res.T_cam_lidar, sim.camera, sim.board, None, res.sigmas)
+        p = predict_std(feats, res.T_cam_lidar, sim.camera, sim.board, None, noise)
+        return len(res.used), n, [float(v) for v in p.translation_m]
+
     curve_random = {}
-    for n in range(3, n_random + 1):
+    for n in random_counts or range(3, n_random + 1):
         e, _, why = error(rand[:n])
         curve_random[n] = e
         log.info("seed %d random %d: %s", seed, n, e or why)
@@ -99,16 +120,27 @@ def run_seed(
     planned_T = [canonical_from_plan(p.T_cam_board, sim.board) for p in plan.poses]
     sim2 = replace(sim, poses_T_cam_board=list(sim.poses_T_cam_board) + planned_T)
     planned = [outcome(sim2, n_random + k) for k in range(len(planned_T))]
-    curve_planned = {3: e3}
+    curve_planned, detail = {3: e3}, {}
     for m in range(1, len(planned) + 1):
-        e, _, why = error(rand[:3] + planned[:m])
+        e, fit, why = error(rand[:3] + planned[:m])
         curve_planned[3 + m] = e
         log.info("seed %d planned 3+%d: %s", seed, m, e or why)
+        if fit is not None:  # used boards, and the plan's predicted std against the fit's
+            used, n, pred_t = used_and_predicted(fit, 3 + m)
+            plan_t = plan.poses[m - 1].predicted_std_after["translation_m"]
+            detail[3 + m] = {"used": used, "of": n, "fit_std_t": pred_t, "plan_std_t": plan_t}
+            log.info(
+                "seed %d 3+%d: %d of %d boards used; translation std (cm) the plan predicted "
+                "%s, the fit predicts %s; pose %s",
+                seed, m, used, n, [round(v * 100, 2) for v in plan_t],
+                [round(v * 100, 2) for v in pred_t], plan.poses[m - 1].hint,
+            )  # fmt: skip
     return {
         "seed": seed,
         "random": curve_random,
         "planned": curve_planned,
         "planned_failed": [o.id for o in planned if o.features is None],
+        "planned_detail": detail,
         "plan": plan.to_dict(),
         "plan_s": plan_s,
         "plan_cpu_s": plan_cpu,
@@ -151,6 +183,24 @@ def summary_table(runs: list[dict]) -> str:
         pt, pr = stats("planned", n)
         rows.append(f"| {n} | {rt} | {rr} | {pt} | {pr} |")
     return "\n".join(rows)
+
+
+def target_lines(runs: list[dict], n: int = 6, t_m: float = 0.01, r_deg: float = 0.2) -> str:
+    """Per kind at ``n`` captures: median, worst and how many seeds are within the target."""
+    lines = []
+    for kind in ("random", "planned"):
+        vals = [r[kind].get(n) or r[kind].get(str(n)) for r in runs]
+        ok = np.array([v for v in vals if v is not None]).reshape(-1, 2)
+        if not len(ok):
+            continue
+        within = int(((ok[:, 0] <= t_m) & (ok[:, 1] <= r_deg)).sum())
+        lines.append(
+            f"{kind} at {n} captures: median {np.median(ok[:, 0]) * 100:.2f} cm / "
+            f"{np.median(ok[:, 1]):.3f} deg, worst {ok[:, 0].max() * 100:.2f} cm / "
+            f"{ok[:, 1].max():.3f} deg; {within} of {len(vals)} seeds within "
+            f"{t_m * 100:g} cm and {r_deg:g} deg ({len(vals) - len(ok)} failed)"
+        )
+    return "\n".join(lines)
 
 
 def curve_figure(runs: list[dict], path: Path) -> None:
@@ -201,6 +251,18 @@ def main(argv=None) -> int:
         help="PlanSettings.weight_power (0: no detection weight; default: the library's)",
     )
     ap.add_argument("--reliable-rings", type=int, default=None, help="PlanSettings.reliable_rings")
+    ap.add_argument(
+        "--rank-common-estimate",
+        action="store_true",
+        help="PlanSettings.rank_common_estimate (rank with the estimated common terms)",
+    )
+    ap.add_argument(
+        "--random-counts",
+        type=int,
+        nargs="+",
+        default=None,
+        help="only these numbers of random captures (default 3 .. n-random; the cheap run: 3 6)",
+    )
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     log = logging.getLogger("bench_plan")
@@ -211,10 +273,14 @@ def main(argv=None) -> int:
         for k, v in (("weight_power", args.weight_power), ("reliable_rings", args.reliable_rings))
         if v is not None
     }
+    if args.rank_common_estimate:
+        overrides["rank_common_estimate"] = True
     runs = []
     failed = []
     for seed in args.seeds:
-        r = run_seed(seed, args.n_random, args.n_planned, args.noise_m, log, overrides)
+        r = run_seed(
+            seed, args.n_random, args.n_planned, args.noise_m, log, overrides, args.random_counts
+        )
         if "start_failed" in r:
             failed.append(r)
             print(f"seed {seed}: not counted: 3 random captures: {r['start_failed']}", flush=True)
@@ -228,7 +294,7 @@ def main(argv=None) -> int:
             flush=True,
         )
     curve_figure(runs, args.out / "bench_plan.png")
-    table = summary_table(runs)
+    table = summary_table(runs) + "\n\n" + target_lines(runs)
     (args.out / "bench_plan.md").write_text(table + "\n")
     print(table)
     return 0

@@ -168,3 +168,56 @@ def test_an_unexpected_exception_of_one_capture_is_its_reason(first_capture, mon
     assert failed.features is None
     assert failed.reason == f"cloud: {pair.cloud_path}: IndexError: list index out of range"
     assert "cloud" in failure_summary([failed])
+
+
+def test_second_pass_falls_back_to_the_whole_sweep(sim_folder, monkeypatch):
+    """A board the guided search misses is looked for on the whole sweep: kept when it is
+    where the found boards put it (rigid distances), else the capture fails with both
+    reasons; when the guided search finds almost none, the earlier boards are kept."""
+    from dataclasses import replace
+
+    import lidarcam.calibration.extraction as extraction
+    from lidarcam.datasets.sim.simulator import read_ground_truth
+
+    pairs = pair_captures(sim_folder / "images", sim_folder / "clouds")[:4]
+    camera = CameraModel.from_file(sim_folder / "camera.yaml")
+    board = Board.from_file(sim_folder / "board.yaml")
+    T_cam_lidar = read_ground_truth(sim_folder)["T_cam_lidar"]
+    settings = CalibrationSettings()
+    outs = [process_capture(p, camera, board, settings) for p in pairs]
+    assert all(o.features is not None for o in outs)
+    feats = [o.features for o in outs]
+    found = [f.lidar.center_lidar.copy() for f in feats]
+    real_near = extraction.detect_lidar_near
+
+    def near_misses_first(cloud, board, base, centre, T, margin, source, fallback=True):
+        if source == str(pairs[0].cloud_path):
+            raise CaptureRejected("no board where the image and the extrinsic put it (test)")
+        return real_near(cloud, board, base, centre, T, margin, source, fallback)
+
+    monkeypatch.setattr(extraction, "detect_lidar_near", near_misses_first)
+    assert extraction.second_pass(outs, T_cam_lidar, board, settings) == 0
+    assert np.allclose(outs[0].features.lidar.center_lidar, found[0])
+    assert outs[0].note.startswith("whole-sweep board (the guided search: no board where")
+    assert all(o.note is None for o in outs[1:])
+    # its image says the board is 1.5 m to the side: the whole sweep's board does not fit
+    moved = outs[0].image_board
+    outs[0].image_board = replace(moved, center_cam=moved.center_cam + [1.5, 0.0, 0.0])
+    assert extraction.second_pass(outs, T_cam_lidar, board, settings) == 1
+    assert outs[0].features is None
+    assert outs[0].reason.startswith("LiDAR: the board is ")
+    assert "m off where the other captures put it (the guided search: no board" in outs[0].reason
+    # every guided search fails (the solution 3 m off): not trusted, the earlier boards
+    # kept, less one the others contradict (capture 1 given capture 2's LiDAR board)
+    outs[0].image_board = moved
+    outs[0].features, outs[0].reason = feats[0], None
+    outs[1].features = replace(feats[1], lidar=feats[2].lidar)
+    far = T_cam_lidar.copy()
+    far[:3, 3] += [3.0, 0.0, 0.0]
+    assert extraction.second_pass(outs, far, board, settings) == 1
+    assert outs[1].features is None and "off where the other captures put it" in outs[1].reason
+    for o, c in zip([outs[0]] + outs[2:], [found[0]] + found[2:]):
+        assert np.allclose(o.features.lidar.center_lidar, c, atol=0.02)
+        assert o.note == "earlier board kept (the guided search found 0 of 4)"
+    assert extraction.rigid_mismatch_m(feats[0], feats[1:]) < 0.05
+    assert extraction.rigid_mismatch_m(feats[0], []) is None

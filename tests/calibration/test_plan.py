@@ -135,6 +135,29 @@ def test_parallel_boards_get_a_tilted_proposal(parallel_plan):
     assert angle >= 10 or np.linalg.norm(a[:3, 3] - b[:3, 3]) >= 0.3
 
 
+def test_the_plan_ranks_with_the_common_terms_at_their_floors(parallel_plan):
+    """A large common-term estimate (from few captures: mostly noise) changes the reported
+    std, not the choice, unless rank_common_estimate asks for it."""
+    caps, _ = parallel_plan
+    noise = replace(
+        estimate_noise(caps, T_CAM_LIDAR, CAMERA, BOARD),
+        sigmas={"image": 0.1, "plane": 0.02, "edge": 0.03, "corner": 0.05},
+    )
+    big = replace(noise, common=np.diag([0.2, 0.03, 0.1]) ** 2)  # range offset 20 cm ...
+    args = (caps, T_CAM_LIDAR, CAMERA, BOARD, SCAN)
+    plain = plan_next_poses(*args, LIMITS, noise=replace(noise, common=None))
+    floors = plan_next_poses(*args, LIMITS, noise=big)
+    chased = plan_next_poses(*args, replace(LIMITS, rank_common_estimate=True), noise=big)
+    for a, b in zip(plain.poses, floors.poses):
+        assert np.allclose(a.T_cam_board, b.T_cam_board)
+    assert max(floors.predicted_std_now["translation_m"]) > max(
+        plain.predicted_std_now["translation_m"]
+    )
+    assert not all(
+        np.allclose(a.T_cam_board, b.T_cam_board) for a, b in zip(floors.poses, chased.poses)
+    )
+
+
 def test_next_poses_json_schema(parallel_plan, tmp_path):
     caps, plan = parallel_plan
     (path,) = write_plan(tmp_path, plan, caps, T_CAM_LIDAR, CAMERA, BOARD, None, figure=False)

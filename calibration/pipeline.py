@@ -101,7 +101,13 @@ def solve_outcomes(
     if settings.guide_lidar:  # a quick first solve to guide the second LiDAR pass
         quick, good = solve(replace(settings.solver, joint=False))
         changed = second_pass(outcomes, quick.T_cam_lidar, board, settings)
-        log.info("second LiDAR pass guided by the first solution: %d boards changed", changed)
+        fallbacks = sum(getattr(o, "note", None) is not None for o in outcomes)
+        log.info(
+            "second LiDAR pass guided by the first solution: %d boards changed, %d of them "
+            "found another way (the capture's note)",
+            changed,
+            fallbacks,
+        )
     why_not = _ring_stage_wanted(outcomes, settings)
     if why_not is not None:
         result, good = solve(settings.solver)

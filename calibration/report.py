@@ -13,7 +13,10 @@
                     "loo_translation_error_m": float|null, "loo_rotation_error_deg": float|null,
                     "loo_reprojection_error_px": float|null,
                     "lidar_points": int|null, "lidar_board_size_m": [w, h]|null,
-                    "image_rms_px": float|null}],
+                    "image_rms_px": float|null,
+                    "note": str|null (how its LiDAR board was found when not the usual
+                        way: the whole sweep after the guided search missed, an earlier
+                        board kept)}],
       "mean": {"translation_error_m", "rotation_error_deg", "reprojection_error_px",
                "loo_translation_error_m", "loo_rotation_error_deg",
                "loo_reprojection_error_px": float|null},
@@ -101,6 +104,7 @@ class CaptureRow:
     lidar_points: int | None = None
     lidar_board_size_m: tuple[float, float] | None = None
     image_rms_px: float | None = None
+    note: str | None = None  # how its LiDAR board was found when not the usual way
 
     def to_dict(self) -> dict:
         """The ``report.json`` row."""
@@ -126,7 +130,7 @@ def capture_row(
         loo: its errors under the fit without it (a used capture's; an unused one's are
             ``error``).
     """
-    row = {"id": outcome.id, "reason": outcome.reason}
+    row = {"id": outcome.id, "reason": outcome.reason, "note": getattr(outcome, "note", None)}
     row["image"] = str(outcome.image_path) if outcome.image_path else None
     row["cloud"] = str(outcome.cloud_path) if outcome.cloud_path else None
     if outcome.features is not None:

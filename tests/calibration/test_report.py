@@ -23,7 +23,7 @@ from lidarcam.calibration.report import (
 ROW_KEYS = [
     "id", "used", "reason", "image", "cloud", "translation_error_m", "rotation_error_deg",
     "reprojection_error_px", "plane_rms_m", "loo_translation_error_m", "loo_rotation_error_deg",
-    "loo_reprojection_error_px", "lidar_points", "lidar_board_size_m", "image_rms_px",
+    "loo_reprojection_error_px", "lidar_points", "lidar_board_size_m", "image_rms_px", "note",
 ]  # fmt: skip
 
 
@@ -40,6 +40,7 @@ def outcomes_and_result():
 
 def test_rows_of_used_rejected_and_failed_captures():
     outs, result = outcomes_and_result()
+    outs[2].note = "whole-sweep board (the guided search: no board where expected)"
     loo = {0: CaptureError(0.5, 0.6, 7.0, 0.1)}
     rows = capture_rows(outs, result, {o.id: k for k, o in enumerate(outs[:3])}, loo)
     used, rejected, kept, failed = rows
@@ -52,6 +53,7 @@ def test_rows_of_used_rejected_and_failed_captures():
     assert not rejected.used and rejected.reason == "inconsistent"
     assert rejected.loo_reprojection_error_px == rejected.reprojection_error_px == 2.0
     assert kept.used and kept.loo_reprojection_error_px is None  # no leave-one-out given
+    assert kept.note.startswith("whole-sweep board") and used.note is None
     assert failed == CaptureRow("pose9", reason="image: board not found")
     assert capture_rows(outs)[0] == CaptureRow(
         "pose1",

@@ -103,7 +103,7 @@ def solve_outcomes(
         changed = second_pass(outcomes, quick.T_cam_lidar, board, settings)
         fallbacks = sum(getattr(o, "note", None) is not None for o in outcomes)
         log.info(
-            "second LiDAR pass guided by the first solution: %d boards changed, %d of them "
+            "second LiDAR pass guided by the first solution: %d boards changed; %d boards "
             "found another way (the capture's note)",
             changed,
             fallbacks,

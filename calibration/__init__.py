@@ -104,7 +104,7 @@ _WHERE = {
     "rings_from_elevation": "segmentation",
     "Plan": "plan",
     "PlannedPose": "plan",
-    "PlanSettings": "plan",
+    "PlanSettings": "settings",
     "candidate_poses": "plan",
     "plan_from_result": "plan",
     "plan_next_poses": "plan",

@@ -7,6 +7,13 @@ import argparse
 from pathlib import Path
 
 
+def _default(name: str):
+    """A :class:`.settings.PlanSettings` field's default (the defaults' one place)."""
+    from .settings import PlanSettings
+
+    return PlanSettings.__dataclass_fields__[name].default
+
+
 def add_plan_options(p, n_default: int | None) -> None:
     """The planning options shared by ``plan`` and ``calibrate --plan``."""
     if n_default is not None:
@@ -15,20 +22,20 @@ def add_plan_options(p, n_default: int | None) -> None:
         "--range-m",
         type=float,
         nargs=2,
-        default=(1.5, 6.0),
+        default=_default("range_m"),
         metavar=("MIN", "MAX"),
         help="distance of the proposed boards' centres from the camera (m)",
     )
     p.add_argument(
         "--max-tilt-deg",
         type=float,
-        default=45.0,
+        default=_default("max_tilt_deg"),
         help="largest angle between a proposed board's normal and the line of sight",
     )
     p.add_argument(
         "--candidates",
         type=int,
-        default=300,
+        default=_default("max_candidates"),
         help="feasible poses the plan chooses from (more: slower, a little better)",
     )
 
@@ -51,12 +58,18 @@ def add_plan(subparsers) -> None:
     p.add_argument("--camera", type=Path, required=True, help="camera.yaml")
     p.add_argument("--board", type=Path, required=True, help="board.yaml")
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    add_plan_options(p, n_default=3)
+    add_plan_options(p, n_default=_default("n_poses"))
     p.add_argument(
-        "--target-translation-m", type=float, default=0.01, help="1-sigma target per axis (m)"
+        "--target-translation-m",
+        type=float,
+        default=_default("target_translation_m"),
+        help="1-sigma target per axis (m)",
     )
     p.add_argument(
-        "--target-rotation-deg", type=float, default=0.2, help="1-sigma target per axis (deg)"
+        "--target-rotation-deg",
+        type=float,
+        default=_default("target_rotation_deg"),
+        help="1-sigma target per axis (deg)",
     )
     p.add_argument("--no-figure", action="store_true", help="skip next_poses.png")
     p.add_argument(
@@ -67,15 +80,15 @@ def add_plan(subparsers) -> None:
 
 def plan_settings(args, n: int):
     """PlanSettings from the parsed options (ConfigError naming the bad value)."""
-    from .plan import PlanSettings
+    from .settings import PlanSettings
 
     return PlanSettings(
         n_poses=n,
         range_m=tuple(args.range_m),
         max_tilt_deg=args.max_tilt_deg,
         max_candidates=args.candidates,
-        target_translation_m=getattr(args, "target_translation_m", 0.01),
-        target_rotation_deg=getattr(args, "target_rotation_deg", 0.2),
+        target_translation_m=args.target_translation_m,
+        target_rotation_deg=args.target_rotation_deg,
     )
 
 

@@ -294,7 +294,7 @@ def detection_weight(
     ring / reliable_ring_points)) ** power``. A board crossed by few rings (far, small, or
     between sparse rings) gives a plane and ring ends found less reliably than the exact
     synthesized points suggest; 1 for a board the LiDAR sees well
-    (:class:`.plan.PlanSettings` holds the defaults)."""
+    (:class:`.settings.PlanSettings` holds the defaults)."""
     lidar = features.lidar
     n_rings = int(lidar.n_rings) if lidar is not None else 0
     if n_rings < 1:

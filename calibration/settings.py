@@ -1,9 +1,10 @@
 """Typed settings of a calibration run, with their defaults in one place: the extrinsic
 solver's (:class:`SolverSettings`) and the whole run's (:class:`CalibrationSettings`, dumped
-into ``extrinsics.yaml``)."""
+into ``extrinsics.yaml``), the next-pose planner's (:class:`PlanSettings`)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 
 from lidarcam.errors import ConfigError
@@ -243,3 +244,76 @@ def _checked_transform(value, name: str):
     except DataError as exc:
         raise ConfigError(f"{name}: not a rigid transform ({exc})") from exc
     return T
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """Limits of the poses a user can hold and the targets of the plan (defaults here).
+
+    (:mod:`.plan`; here so that the command line reads its defaults without importing the
+    planner.)
+
+    Attributes:
+        n_poses: poses to propose (K).
+        range_m: (min, max) distance of the board centre from the camera (metres).
+        max_tilt_deg: largest angle between the board normal and the line of sight.
+        image_margin_px: the whole board must project this far inside the image borders.
+        min_rings, min_ring_points: scan rings that must cross the board, each with at
+            least this many returns on it.
+        fov_margin_deg: the board must lie this far inside the rings' vertical span.
+        ground_clearance_m: the board's lowest point this far above the ground, when the
+            clouds show one (:attr:`.plan_features.ScanPattern.ground_lidar`).
+        target_translation_m, target_rotation_deg: 1-sigma targets per axis; the worst
+            axis relative to its target is what each step reduces.
+        max_candidates: candidates kept for the greedy search (evenly thinned, seeded).
+        seed: seed of the candidates' order (the plan is deterministic for given inputs).
+        tie_tolerance: candidates whose worst axis is within this fraction of the best are
+            compared on their next worst axis (and so on).
+        min_separation_deg, min_separation_m: two proposed poses differ by at least this
+            angle between their normals or this distance between their centres (a pose
+            proposed twice tells the user nothing new to do).
+        reliable_rings, reliable_ring_points, weight_power: a candidate's information is
+            discounted when fewer rings (or returns per ring) cross it
+            (:func:`.plan_features.detection_weight`; weight_power 0: no discount).
+        rank_common_estimate: rank the candidates with the common terms (range offset,
+            depth scale, view offset) as the captures estimate them; default False: at
+            their floors (from few captures that estimate is mostly noise, and chasing it
+            drew the plan to far, sparsely hit boards). The reported std use the estimate.
+    """
+
+    n_poses: int = 3
+    range_m: tuple[float, float] = (1.5, 6.0)
+    max_tilt_deg: float = 45.0
+    image_margin_px: float = 20.0
+    min_rings: int = 4
+    min_ring_points: int = 3
+    fov_margin_deg: float = 0.3
+    ground_clearance_m: float = 0.2
+    target_translation_m: float = CalibrationSettings.target_translation_m  # the verdict's
+    target_rotation_deg: float = CalibrationSettings.target_rotation_deg
+    max_candidates: int = 300
+    tie_tolerance: float = 0.05
+    min_separation_deg: float = 10.0
+    min_separation_m: float = 0.3
+    reliable_rings: int = 8
+    reliable_ring_points: int = 10
+    weight_power: float = 2.0
+    rank_common_estimate: bool = False
+    seed: int = 0
+
+    def __post_init__(self):
+        lo, hi = self.range_m
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.3 <= lo < hi <= 100.0):
+            raise ConfigError(f"plan: range_m must be (min, max), 0.3 <= min < max, got {lo, hi}")
+        if not 0 <= self.max_tilt_deg <= 80:
+            raise ConfigError(f"plan: max_tilt_deg must be in [0, 80], got {self.max_tilt_deg}")
+        if self.n_poses < 1 or self.n_poses > 50:
+            raise ConfigError(f"plan: n_poses must be in [1, 50], got {self.n_poses}")
+        if self.min_rings < 1 or self.min_ring_points < 2:
+            raise ConfigError("plan: min_rings must be >= 1 and min_ring_points >= 2")
+        if self.target_translation_m <= 0 or self.target_rotation_deg <= 0:
+            raise ConfigError("plan: target_translation_m and target_rotation_deg must be > 0")
+        if self.max_candidates < 1 or self.image_margin_px < 0:
+            raise ConfigError("plan: max_candidates must be >= 1 and image_margin_px >= 0")
+        if min(self.reliable_rings, self.reliable_ring_points) < 1 or self.weight_power < 0:
+            raise ConfigError("plan: reliable_rings/_ring_points must be >= 1, weight_power >= 0")

@@ -9,12 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lidarcam.calibration.plan import (
-    PlanSettings,
-    candidate_poses,
-    feasible,
-    plan_next_poses,
-)
+from lidarcam.calibration.plan import candidate_poses, feasible, plan_next_poses
 from lidarcam.calibration.plan_features import (
     ScanPattern,
     canonical_from_plan,
@@ -28,6 +23,7 @@ from lidarcam.calibration.plan_features import (
 )
 from lidarcam.calibration.plan_figures import write_plan
 from lidarcam.calibration.predicted import estimate_noise
+from lidarcam.calibration.settings import PlanSettings
 from lidarcam.clouds import PointCloud
 from lidarcam.datasets.sim import default_camera
 from lidarcam.datasets.sim.settings import ACFR_BOARD

@@ -101,7 +101,7 @@ def solve_outcomes(
     if settings.guide_lidar:  # a quick first solve to guide the second LiDAR pass
         quick, good = solve(replace(settings.solver, joint=False))
         changed = second_pass(outcomes, quick.T_cam_lidar, board, settings)
-        fallbacks = sum(getattr(o, "note", None) is not None for o in outcomes)
+        fallbacks = sum(o.note is not None for o in outcomes)
         log.info(
             "second LiDAR pass guided by the first solution: %d boards changed; %d boards "
             "found another way (the capture's note)",

@@ -130,7 +130,7 @@ def capture_row(
         loo: its errors under the fit without it (a used capture's; an unused one's are
             ``error``).
     """
-    row = {"id": outcome.id, "reason": outcome.reason, "note": getattr(outcome, "note", None)}
+    row = {"id": outcome.id, "reason": outcome.reason, "note": outcome.note}
     row["image"] = str(outcome.image_path) if outcome.image_path else None
     row["cloud"] = str(outcome.cloud_path) if outcome.cloud_path else None
     if outcome.features is not None:

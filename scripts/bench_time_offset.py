@@ -98,7 +98,6 @@ def bench_sim(seeds, shifts_s, settings) -> list[dict]:
     from lidarcam.datasets.recordings.time_offset import (
         OffsetFrame,
         SweepEdges,
-        depth_edges,
         edge_distance_map,
         estimate_offset,
     )
@@ -111,9 +110,12 @@ def bench_sim(seeds, shifts_s, settings) -> list[dict]:
         motion = ConstantVelocity(m.linear_mps, m.angular_radps)
         sweeps = []
         for s in scene.sweeps:
-            idx, w = depth_edges(s.cloud.xyz, s.cloud.fields["ring"], settings)
-            t = s.cloud.fields["time"][idx].astype(np.float64)
-            sweeps.append(SweepEdges(s.stamp_start_s, s.cloud.xyz[idx], t, w, motion))
+            f = s.cloud.fields
+            sweeps.append(
+                SweepEdges.of_sweep(
+                    s.stamp_start_s, s.cloud.xyz, f["ring"], f["time"], motion, settings
+                )
+            )
         maps = [edge_distance_map(s.image, settings) for s in scene.sweeps]
         for shift in shifts_s:
             frames = [OffsetFrame(s.camera_time_s + shift, d) for s, d in zip(scene.sweeps, maps)]

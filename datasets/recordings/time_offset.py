@@ -104,6 +104,14 @@ class SweepEdges:
     weights: np.ndarray
     motion: object | None
 
+    @classmethod
+    def of_sweep(cls, stamp_s, xyz, ring, times_s, motion, settings) -> SweepEdges:
+        """The depth edges (:func:`depth_edges`) of a whole sweep: (N, 3) ``xyz``, its (N,)
+        ``ring`` ids (or None) and per-point ``times_s`` (or None: all at the stamp)."""
+        idx, weights = depth_edges(xyz, ring, settings)
+        rel = np.zeros(len(idx)) if times_s is None else np.asarray(times_s, np.float64)[idx]
+        return cls(stamp_s, xyz[idx], rel, weights, motion)
+
 
 @dataclass
 class OffsetFrame:
@@ -387,10 +395,10 @@ def estimate_time_offset(
                 continue
             sweep = decode_sweep(rec, item)
             times, motion = hook.estimate(sweep)
-            idx, w = depth_edges(sweep.cloud.xyz, sweep.cloud.fields.get("ring"), settings)
-            rel = np.zeros(len(idx)) if times is None else np.asarray(times)[idx]
             t = sweep.stamp_ns * 1e-9 - pairing.lidar_latency_s
-            sweeps.append(SweepEdges(t, sweep.cloud.xyz[idx], rel, w, motion))
+            cloud = sweep.cloud
+            ring = cloud.fields.get("ring")
+            sweeps.append(SweepEdges.of_sweep(t, cloud.xyz, ring, times, motion, settings))
         notes = _backfill_motion(sweeps, hook.max_gap_s)
         est = estimate_offset(frames, sweeps, camera, T_cam_lidar, settings)
         est.notes += list(hook.notes) + notes

@@ -33,9 +33,12 @@ def moving():
     motion = ConstantVelocity(m.linear_mps, m.angular_radps)
     sweeps = []
     for s in scene.sweeps:
-        idx, w = depth_edges(s.cloud.xyz, s.cloud.fields["ring"], SETTINGS)
-        times = s.cloud.fields["time"][idx].astype(np.float64)
-        sweeps.append(SweepEdges(s.stamp_start_s, s.cloud.xyz[idx], times, w, motion))
+        f = s.cloud.fields
+        sweeps.append(
+            SweepEdges.of_sweep(
+                s.stamp_start_s, s.cloud.xyz, f["ring"], f["time"], motion, SETTINGS
+            )
+        )
     maps = [edge_distance_map(s.image, SETTINGS) for s in scene.sweeps]
     return scene, sweeps, maps
 

@@ -165,9 +165,10 @@ def fuse_boxes(
         One ``ObjectEstimate`` per box, in the order given, plus the projection.
     """
     cloud = as_points(points_lidar, "points_lidar")
-    pts = cloud[:, :3]
     if settings.method not in ("cluster", "shrink"):
         raise ConfigError(f"fusion method must be 'cluster' or 'shrink', got {settings.method!r}")
+    if not settings.margin >= 0.0:  # the enlarged frusta must hold the boxes
+        raise ConfigError(f"fusion margin must be >= 0, got {settings.margin!r}")
     T_cam_lidar = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
     T_ref_lidar = (
         T_cam_lidar
@@ -198,14 +199,19 @@ def fuse_boxes(
     rows = None
     if settings.method == "cluster" and cut_rows:
         rows = (min(r[0] for r in cut_rows), max(r[1] for r in cut_rows))
-    proj, beyond_uv, beyond_index = project_with_beyond(pts, T_cam_lidar, camera, 0.1, rows)
+    proj, beyond_uv, beyond_index = project_with_beyond(cloud, T_cam_lidar, camera, 0.1, rows)
     # np.take on the whole contiguous rows: the same values as pts[index], several times faster
     fov_lidar = np.ascontiguousarray(take_rows(cloud, proj.index)[:, :3])
     plane = fit_ground_plane(fov_lidar, settings.ground) if settings.remove_ground else None
     ground = ground_mask(fov_lidar, plane, settings.ground.clearance_m)
     keep = np.flatnonzero(~ground)
     uv = take_rows(proj.uv, keep)
-    P = transform_points(T_ref_lidar, take_rows(fov_lidar, keep))
+    # The non-ground points in the reference frame: every one for the "shrink" method; for
+    # "cluster" only those of the boxes' enlarged frusta (the rest are never read: NaN).
+    if settings.method == "cluster":
+        P = np.full((keep.size, 3), np.nan)
+    else:
+        P = transform_points(T_ref_lidar, take_rows(fov_lidar, keep))
     cloud_index = proj.index[keep]
     up_ref = T_ref_lidar[:3, :3] @ (
         plane[:3] if plane is not None else np.asarray(settings.ground.up, dtype=np.float64)
@@ -259,6 +265,7 @@ def fuse_boxes(
             for idx in cand:
                 in_any[idx] = True
             union = np.flatnonzero(in_any)
+            P[union] = transform_points(T_ref_lidar, take_rows(fov_lidar, keep[union]))
             labels[union] = range_adaptive_clusters(
                 take_rows(P, union) - T_ref_cam[:3, 3],
                 settings.voxel_m,

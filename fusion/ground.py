@@ -7,6 +7,7 @@ The plane comes from the core fitter (:func:`lidarcam.plane.fit_ground_ransac`, 
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,7 +66,7 @@ def fit_ground_plane(
     height = dot3(points, up)
     # Candidates: the lower part of the cloud (the ground is below most objects).
     low = np.flatnonzero(height <= percentile_linear(height, CANDIDATE_PERCENTILE))
-    rng = np.random.default_rng(seed)
+    rng = _seeded(seed)
     if low.size > settings.sample:
         low = rng.choice(low, settings.sample, replace=False)
     cand = take_rows(points, low)
@@ -85,6 +86,24 @@ def fit_ground_plane(
         return None
     normal, d, _ = fit
     return np.append(normal, -d)  # n . p = d  ->  n . p + e = 0
+
+
+_GENERATORS = threading.local()
+
+
+def _seeded(seed: int) -> np.random.Generator:
+    """``np.random.default_rng(seed)``, the same draws, at less cost: a new generator hashes
+    its seed (~45 us, per frame); this thread's generator for ``seed`` is reset to its
+    seeded state instead (~2 us)."""
+    by_seed = getattr(_GENERATORS, "by_seed", None)
+    if by_seed is None:
+        by_seed = _GENERATORS.by_seed = {}
+    if seed not in by_seed:
+        generator = np.random.default_rng(seed)
+        by_seed[seed] = (generator, generator.bit_generator.state)
+    generator, state = by_seed[seed]
+    generator.bit_generator.state = state
+    return generator
 
 
 def ground_mask(points: np.ndarray, plane: np.ndarray | None, clearance_m: float) -> np.ndarray:

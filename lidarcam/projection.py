@@ -94,80 +94,97 @@ def project_with_beyond(
 def _project(pts, T_cam_lidar, camera, min_depth_m, rows):
     """(Projection, beyond uv, beyond index) of :func:`project_with_beyond`; ``rows`` None:
     no beyond-border points (empty arrays)."""
-    # Columns as contiguous arrays: elementwise work on them is several times faster than on
-    # the strided columns of an (N, 3) array (this is the hot path of fusion). Every value is
-    # computed by the same elementwise expressions whether or not the points were culled
-    # before, so the culling order (one mask over every point, then the survivors) changes
-    # no number.
-    x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))
     T_cam_lidar = T_cam_lidar.astype(pts.dtype)  # float32 sweeps stay float32
+    if camera.model == "pinhole" and not camera.D.any():
+        return _project_pinhole(pts, T_cam_lidar, camera, min_depth_m, rows)
+    # Columns as contiguous arrays: elementwise work on them is several times faster than on
+    # the strided columns of an (N, 3) array.
+    x, y, z = (np.ascontiguousarray(pts[:, i]) for i in range(3))
     r0, r1, r = T_cam_lidar[0], T_cam_lidar[1], T_cam_lidar[2]
     zc = x * r[0] + y * r[1] + z * r[2] + r[3]
-    beyond_uv, beyond_index = np.zeros((0, 2)), np.zeros(0, np.int64)
-    if camera.model == "pinhole" and not camera.D.any():
-        K = camera.K
+    front = np.flatnonzero(zc > min_depth_m)
+    x, y, z, zc = (np.take(a, front) for a in (x, y, z, zc))
+    xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
+    yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
+    points_cam = np.stack([xc, yc, zc], axis=1)
+    uv, ok = camera.project(points_cam)
+    ok &= camera.in_image(uv)
+    ok = np.flatnonzero(ok)
+    index = np.take(front, ok)
+    projection = Projection(
+        np.take(uv, ok, axis=0).astype(np.float64),
+        np.take(zc, ok).astype(np.float64),
+        index.astype(np.int64),
+        np.take(points_cam, ok, axis=0).astype(np.float64),
+    )
+    return projection, np.zeros((0, 2)), np.zeros(0, np.int64)
+
+
+def _homogeneous_pixels(pts: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """(3, N) rows ``u z``, ``v z``, ``z`` of ``M @ [p, 1]`` for every point: one matrix product
+    (BLAS) over the whole cloud, the hot path of fusion. An (N, C > 3) cloud whose extra
+    columns (intensity, ring, time) are finite is multiplied whole, by zero rows for them,
+    instead of copying its first three columns."""
+    C = pts.shape[1]
+    A = M[:, :3]
+    if C > 3 and pts.flags.c_contiguous:
+        W = np.zeros((3, C), dtype=pts.dtype)
+        W[:, :3] = A
+        with np.errstate(invalid="ignore", over="ignore"):
+            H = W @ pts.T
+            finite = np.isfinite(H[2].sum())
+        if finite:  # NaN/inf in an extra column: 0 * NaN is NaN
+            H += M[:, 3:4]
+            return H
+    H = A @ np.ascontiguousarray(pts[:, :3]).T
+    H += M[:, 3:4]
+    return H
+
+
+def _project_pinhole(pts, T_cam_lidar, camera, min_depth_m, rows):
+    """:func:`_project` for a distortion-free pinhole camera: pixels from ``K [R | t]`` in
+    one matrix product, the image test on every point, the rest on the points that pass."""
+    K = camera.K.astype(pts.dtype)
+    M = K @ T_cam_lidar[:3]
+    uz, vz, zc = _homogeneous_pixels(pts, M)
+    front = zc > min_depth_m
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         # Every point at once (no gather of the points in front first): the points behind the
-        # camera get meaningless u, v, never used.
-        xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
-        front = zc > min_depth_m
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            inv_z = 1.0 / zc
-            skew = K[0, 1] != 0.0
-            yc = None
-            if skew or rows is not None:
-                yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
-            if skew:
-                u = (K[0, 0] * xc + K[0, 1] * yc) * inv_z + K[0, 2]
-            else:  # K01 * yc is a signed zero: adding it changes no value
-                u = (K[0, 0] * xc) * inv_z + K[0, 2]
-            cols = np.flatnonzero(front & (u >= 0) & (u < camera.width))
-            y_c = _row(x, y, z, r1, cols) if yc is None else np.take(yc, cols)
-            v = K[1, 1] * y_c * np.take(inv_z, cols) + K[1, 2]
-            in_rows = (v >= 0) & (v < camera.height)
-            ok = cols[in_rows]
-            uv = np.stack([np.take(u, ok), v[in_rows]], axis=1)
-            yc_ok = y_c[in_rows]
-            if rows is not None:
-                beyond_uv, beyond_index = _beyond(xc, yc, zc, u, inv_z, front, camera, rows)
-        index = ok
-    else:
-        front = np.flatnonzero(zc > min_depth_m)
-        x, y, z, zc = (np.take(a, front) for a in (x, y, z, zc))
-        xc = x * r0[0] + y * r0[1] + z * r0[2] + r0[3]
-        yc = x * r1[0] + y * r1[1] + z * r1[2] + r1[3]
-        points_cam = np.stack([xc, yc, zc], axis=1)
-        uv, ok = camera.project(points_cam)
-        ok &= camera.in_image(uv)
-        uv = uv[ok]
-        ok = np.flatnonzero(ok)
-        yc_ok = np.take(yc, ok)
-        index = np.take(front, ok)
-    points_cam = np.stack([np.take(xc, ok), yc_ok, np.take(zc, ok)], axis=1).astype(np.float64)
-    uv = uv.astype(np.float64)
-    projection = Projection(uv, points_cam[:, 2].copy(), index.astype(np.int64), points_cam)
+        # camera get meaningless u, never used.
+        inv_z = 1.0 / zc
+        u = uz * inv_z
+        cols = np.flatnonzero(front & (u >= 0) & (u < camera.width))
+        v = np.take(vz, cols) * np.take(inv_z, cols)
+        in_rows = (v >= 0) & (v < camera.height)
+        ok = cols[in_rows]
+        beyond_uv, beyond_index = np.zeros((0, 2)), np.zeros(0, np.int64)
+        if rows is not None:
+            beyond_uv, beyond_index = _beyond(uz, vz, zc, u, inv_z, front, camera, rows)
+    u_ok, v_ok = np.take(u, ok).astype(np.float64), v[in_rows].astype(np.float64)
+    # The camera-frame points of those in the image: K^-1 [u, v, 1] z.
+    z = np.take(zc, ok).astype(np.float64)
+    Kd = camera.K
+    yc = (v_ok - Kd[1, 2]) * z / Kd[1, 1]
+    xc = ((u_ok - Kd[0, 2]) * z - Kd[0, 1] * yc) / Kd[0, 0]
+    projection = Projection(
+        np.stack([u_ok, v_ok], axis=1), z, ok.astype(np.int64), np.stack([xc, yc, z], axis=1)
+    )
     return projection, beyond_uv, beyond_index
 
 
-def _row(x, y, z, row, at):
-    """``x * row[0] + y * row[1] + z * row[2] + row[3]`` at positions ``at`` only."""
-    x, y, z = np.take(x, at), np.take(y, at), np.take(z, at)
-    return x * row[0] + y * row[1] + z * row[2] + row[3]
-
-
-def _beyond(xc, yc, zc, u, inv_z, front, camera, rows):
+def _beyond(uz, vz, zc, u, inv_z, front, camera, rows):
     """The front points left or right of the image within ``rows``: (uv, index into the
-    cloud), u and v as ``(K @ p) / z`` (a division, not the projection's product by 1/z).
-    ``xc, yc, zc, u, inv_z, front`` are per point of the cloud."""
-    K = camera.K
+    cloud), u and v as ``(K @ p) / z`` (a division, not the product by 1/z).
+    ``uz, vz, zc, u, inv_z, front`` are per point of the cloud."""
     v_lo, v_hi = max(rows[0], 0.0), min(rows[1], camera.height)
     # A superset first (u and v by 1/z and by division differ by far less than a pixel) ...
-    v = K[1, 1] * yc * inv_z + K[1, 2]
+    v = vz * inv_z
     near = np.flatnonzero(
         front & ((u < 1.0) | (u >= camera.width - 1.0)) & (v >= v_lo - 1.0) & (v <= v_hi + 1.0)
     )
-    xc, yc, zc = np.take(xc, near), np.take(yc, near), np.take(zc, near)
-    u_b = (K[0, 0] * xc + K[0, 1] * yc) / zc + K[0, 2]
-    v_b = K[1, 1] * yc / zc + K[1, 2]
+    z_near = np.take(zc, near)
+    u_b = np.take(uz, near) / z_near
+    v_b = np.take(vz, near) / z_near
     # ... then exactly the test on the divided u and v.
     ok = ((u_b < 0) | (u_b >= camera.width)) & (v_b >= v_lo) & (v_b <= v_hi)
     uv = np.stack([u_b[ok], v_b[ok]], axis=1).astype(np.float64)

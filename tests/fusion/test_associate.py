@@ -176,6 +176,8 @@ def test_bad_method_is_a_config_error(rng):
     points, _ = ray_cast([CAR], rng)
     with pytest.raises(ConfigError, match="fusion method must be 'cluster' or 'shrink'"):
         fuse_boxes(points, [], CAMERA, T_CAM_LIDAR, settings=FusionSettings(method="nearest"))
+    with pytest.raises(ConfigError, match="fusion margin must be >= 0"):
+        fuse_boxes(points, [], CAMERA, T_CAM_LIDAR, settings=FusionSettings(margin=-0.1))
 
 
 def test_result_json_and_box_forms(rng):

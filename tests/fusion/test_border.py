@@ -67,8 +67,8 @@ def test_extend_past_border_takes_the_same_object_only():
 
 def test_the_projection_pass_finds_the_same_points_past_the_border(rng):
     """fuse_boxes takes the points past the border from the projection's pass
-    (project_with_beyond): exactly the points and pixels of a direct computation
-    (beyond_border_reference: (K @ p) / z of every point in front)."""
+    (project_with_beyond): the points and pixels of a direct computation
+    (beyond_border_reference: (K @ p) / z of every point in front), to float32 rounding."""
     points = np.column_stack(
         [rng.uniform(-20, 20, 4000), rng.uniform(-3, 3, 4000), rng.uniform(-5, 40, 4000)]
     ).astype(np.float32)
@@ -76,7 +76,8 @@ def test_the_projection_pass_finds_the_same_points_past_the_border(rng):
         expected_uv, expected_index = beyond_border_reference(points, np.eye(4), CAMERA, 0.1, rows)
         _, uv, index = project_with_beyond(points, np.eye(4), CAMERA, 0.1, rows)
         assert expected_index.size > 0
-        assert np.array_equal(index, expected_index) and np.array_equal(uv, expected_uv)
+        assert np.array_equal(index, expected_index)
+        np.testing.assert_allclose(uv, expected_uv, rtol=1e-6, atol=1e-3)
 
 
 def beyond_border_reference(

@@ -94,6 +94,21 @@ def test_project_valid_is_project_points_without_the_checks(rng):
     np.testing.assert_array_equal(fast.uv, checked.uv)
 
 
+def test_extra_columns_change_no_pixel(rng):
+    """An (N, 4) sweep is projected whole (its extra column times zero); a NaN or inf in that
+    column (an intensity the driver left out) falls back to the x, y, z columns alone."""
+    T = make_transform(R_CAM_LIDAR, [0.1, -0.1, -0.2])
+    xyz = lidar_points(rng).astype(np.float32)
+    plain = project_valid(xyz, T, PINHOLE)
+    assert len(plain) > 100
+    for extra in (rng.uniform(0, 1, len(xyz)), np.full(len(xyz), np.nan)):
+        cloud = np.column_stack([xyz, extra.astype(np.float32)])
+        cloud[::7, 3] = np.inf if np.isnan(extra[0]) else cloud[::7, 3]
+        proj = project_valid(cloud, T, PINHOLE)
+        np.testing.assert_array_equal(proj.index, plain.index)
+        np.testing.assert_allclose(proj.uv, plain.uv, atol=1e-3)
+
+
 def test_bad_transform_and_projection_matrix():
     with pytest.raises(DataError, match=r"T_cam_lidar: expected a 4x4 transform"):
         project_points(np.zeros((5, 3)), np.eye(3), PINHOLE)

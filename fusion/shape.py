@@ -30,11 +30,17 @@ def nearest_range_m(points: np.ndarray, quantile: float = 0.02) -> float:
 
 def ground_basis(up: np.ndarray) -> np.ndarray:
     """(3, 3) rows e_a, e_b, e_up: two horizontal axes and the up axis of a frame with up."""
-    up = up / np.linalg.norm(up)
-    ref = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
-    e_a = ref - (ref @ up) * up
-    e_a /= np.linalg.norm(e_a)
-    return np.stack([e_a, np.cross(up, e_a), up])
+    # Python floats: this is per frame, and numpy's overhead on 3-vectors is most of its cost
+    x, y, z = (float(c) for c in up)
+    n = math.sqrt(x * x + y * y + z * z)
+    x, y, z = x / n, y / n, z / n
+    r = (1.0, 0.0, 0.0) if abs(x) < 0.9 else (0.0, 0.0, 1.0)
+    along = r[0] * x + r[1] * y + r[2] * z
+    a = (r[0] - along * x, r[1] - along * y, r[2] - along * z)
+    na = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    a = (a[0] / na, a[1] / na, a[2] / na)
+    b = (y * a[2] - z * a[1], z * a[0] - x * a[2], x * a[1] - y * a[0])  # up x e_a
+    return np.array([a, b, (x, y, z)])
 
 
 def _closeness(q0: np.ndarray, q1: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:

@@ -22,11 +22,13 @@ def as_points(points: np.ndarray, name: str = "points", min_cols: int = 3) -> np
         arr = np.asarray(arr, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] < min_cols:
         raise DataError(f"{name}: expected an (N, {min_cols}) array, got shape {arr.shape}")
-    # Whole array first, by its min and max (NaN propagates through both, inf is one of them:
-    # two reductions, no (N, C) temporary); only when that fails look at x, y, z alone.
+    # Whole array first, by its sum of squares (one BLAS pass, no (N, C) temporary: NaN and
+    # inf propagate, and only values beyond ~1e19 could overflow it); only when that is not
+    # finite look at x, y, z alone.
+    flat = arr.reshape(-1) if arr.flags.c_contiguous else None
     if (
         arr.size
-        and not (np.isfinite(arr.min()) and np.isfinite(arr.max()))
+        and not (flat is not None and _finite_dot(flat))
         and not (np.isfinite(arr[:, :3]).all())
     ):
         raise DataError(
@@ -34,6 +36,11 @@ def as_points(points: np.ndarray, name: str = "points", min_cols: int = 3) -> np
             "have NaN/inf coordinates"
         )
     return arr
+
+
+def _finite_dot(flat: np.ndarray) -> bool:
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool(np.isfinite(np.dot(flat, flat)))
 
 
 def check_rotation(R: np.ndarray, name: str = "rotation", tol: float = 1e-6) -> np.ndarray:
@@ -51,16 +58,29 @@ def check_rotation(R: np.ndarray, name: str = "rotation", tol: float = 1e-6) -> 
     return R
 
 
+_VALID_TRANSFORMS: dict[tuple[bytes, float], None] = {}  # the last few that passed
+
+
 def check_transform(T: np.ndarray, name: str = "transform", tol: float = 1e-6) -> np.ndarray:
-    """Validate a 4x4 rigid transform and return it as float64."""
+    """Validate a 4x4 rigid transform and return it as float64.
+
+    A transform whose 16 values passed before with this ``tol`` is not checked again (a
+    sequence's frames share their extrinsic: the checks cost more than a frame's
+    transform of its points)."""
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4):
         raise DataError(f"{name}: expected a 4x4 transform, got shape {T.shape}")
+    key = (T.tobytes(), tol)
+    if key in _VALID_TRANSFORMS:
+        return T
     if not np.isfinite(T).all():
         raise DataError(f"{name}: transform has NaN/inf entries")
     if np.abs(T[3] - [0, 0, 0, 1]).max() > tol:
         raise DataError(f"{name}: last row must be [0, 0, 0, 1], got {T[3].tolist()}")
     check_rotation(T[:3, :3], name, tol)
+    if len(_VALID_TRANSFORMS) >= 64:
+        _VALID_TRANSFORMS.clear()
+    _VALID_TRANSFORMS[key] = None
     return T
 
 

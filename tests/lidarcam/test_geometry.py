@@ -66,3 +66,17 @@ def test_check_transform_branches():
     nan[0, 3] = np.nan
     with pytest.raises(DataError, match="NaN/inf"):
         check_transform(nan)
+
+
+def test_check_transform_remembers_only_what_passed_with_that_tolerance():
+    """A transform checked once is not checked again, but only for the tolerance it passed
+    with: nearly orthonormal passes at 1e-4 and still fails at 1e-6, before and after."""
+    near = make_transform(rotation_from_rpy(0.1, 0.2, 0.3) * (1 + 2e-5), [1.0, 2.0, 3.0])
+    for _ in range(2):
+        assert check_transform(near, tol=1e-4) is not None
+        with pytest.raises(DataError, match="not a rotation"):
+            check_transform(near, tol=1e-6)
+    moved = near.copy()
+    moved[0, 0] = 5.0  # another matrix: checked again
+    with pytest.raises(DataError, match="not a rotation"):
+        check_transform(moved, tol=1e-4)

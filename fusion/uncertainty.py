@@ -17,7 +17,9 @@ the frame says about it, as independent error terms added in quadrature:
   without a score count as exact) has sides that may be off, and the completion places
   the object between them: a share of the class's footprint;
 - **partial box**: a box cut by the image border hides part of the object, whose nearest
-  point may lie outside the image: up to half the class's length;
+  point may lie outside the image, anywhere up to half the class's length beyond what is
+  seen: the standard deviation of a uniform spread over it (0.29 of half the length, as
+  for the heading term); a partial box is never reliable, whatever its 1-sigma;
 - **occluder in front**: points nearer than the object cover part of the box: the visible
   part may be the wrong one;
 - **ambiguity**: another cluster at another depth explains the box almost as well: the gap
@@ -40,8 +42,9 @@ the centre is that face plus half a typical length).
 
 An estimate is ``reliable`` when nothing rules it out (no points, too few points, a box
 mostly hidden by nearer ones, depth contradicting the box size, points shared with a
-neighbour) *and* its ``distance_sigma_m`` is at most ``max_sigma_m``; otherwise the reason
-names the largest error terms.
+neighbour, a box cut by the image border) *and* its ``distance_sigma_m`` is at most
+``max_sigma_m``; otherwise the reason names the largest error terms (and a partial box
+always: the part it hides may hold the nearest point, whatever the 1-sigma says).
 """
 
 from __future__ import annotations
@@ -65,7 +68,11 @@ RANGE_NOISE_M = 0.02
 SPACING_SHARE = 0.25
 DEPTH_SHARE = 0.25
 AMBIGUITY_POWER = 6.0
-PARTIAL_SHARE = 0.5
+# A partial box: the nearest point anywhere up to half the class's length beyond what is seen;
+# its 1-sigma is that of a uniform spread, 0.5 / sqrt(12) = 0.144 of the length (0.5 before:
+# the whole half length as 1-sigma, which no partial box on the 18 labelled KITTI frames came
+# near: errors 0.03-0.60 m against 1.94 m; docs/benchmarks.md).
+PARTIAL_SHARE = 0.5 / 12**0.5
 OCCLUDER_SHARE = 0.1
 PERSON_SHARE = 0.2  # of a person's box width: where the limbs are
 RIGID_SHARE = 0.005  # of a rigid object's length: its near face is seen
@@ -203,11 +210,17 @@ def object_sigmas(
 
 
 def sigma_reasons(terms: dict[str, float], sigma_m: float, max_sigma_m: float) -> list[str]:
-    """When ``sigma_m`` exceeds ``max_sigma_m``: the reasons of its largest terms (those
-    holding at least a quarter of the variance), largest first; else none."""
-    if sigma_m <= max_sigma_m:
+    """Why the error terms rule an estimate out: when ``sigma_m`` exceeds ``max_sigma_m``, the
+    reasons of its largest terms (those holding at least a quarter of the variance), largest
+    first; a partial box (a ``"partial"`` term above 0) whatever ``sigma_m``; else none."""
+    partial = terms.get("partial", 0.0) > 0
+    if sigma_m <= max_sigma_m and not partial:
         return []
-    total = sigma_m * sigma_m
-    big = sorted(((v, k) for k, v in terms.items() if v * v >= 0.25 * total), reverse=True)
-    names = [REASONS[k] for _, k in big] or [REASONS["sampling"]]
+    big = []
+    if sigma_m > max_sigma_m:
+        total = sigma_m * sigma_m
+        big = [k for k, v in sorted(terms.items(), key=lambda kv: -kv[1]) if v * v >= 0.25 * total]
+    if partial and "partial" not in big:
+        big.append("partial")
+    names = [REASONS[k] for k in big] or [REASONS["sampling"]]
     return [f"{', '.join(names)} (1-sigma {sigma_m:.2f} m)"]

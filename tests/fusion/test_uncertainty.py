@@ -1,5 +1,5 @@
 """The per-object error model: each term grows with what it measures; reasons name the
-largest terms only when the sigma is too large."""
+largest terms only when the sigma is too large (and a partial box always)."""
 
 from __future__ import annotations
 
@@ -78,11 +78,36 @@ def test_shared_points_are_ambiguous_by_their_spread():
 
 
 def test_reasons_name_the_largest_terms():
-    terms = error_terms(_with(border=True), CAR)
-    sigma = object_sigmas(_with(border=True), CAR)[0]
+    occluded = _with(front_share=0.8)
+    terms = error_terms(occluded, CAR)
+    sigma = object_sigmas(occluded, CAR)[0]
     (reason,) = sigma_reasons(terms, sigma, 0.25)
-    assert reason.startswith(REASONS["partial"]) and f"{sigma:.2f} m" in reason
+    assert reason.startswith(REASONS["occluder"]) and f"{sigma:.2f} m" in reason
     assert sigma_reasons(terms, sigma, max_sigma_m=10.0) == []
+
+
+def test_a_partial_box_spreads_its_nearest_point_over_half_the_length(rng):
+    """The hidden nearest point lies anywhere up to half the class's length past what is
+    seen: the term is the standard deviation of that uniform spread."""
+    for prior in (CAR, PERSON):
+        hidden_m = rng.uniform(0.0, prior.length_m / 2, 20000)
+        term = error_terms(_with(border=True), prior)["partial"]
+        assert term == pytest.approx(hidden_m.std(), rel=0.03)
+
+
+@pytest.mark.parametrize("prior", [CAR, PERSON])
+def test_a_partial_box_is_a_reason_whatever_its_sigma(prior):
+    """A box cut by the image border is never reliable: the part it hides may hold the
+    nearest point; it is named beside the largest terms when the sigma is too large."""
+    terms = error_terms(_with(border=True), prior)
+    sigma = object_sigmas(_with(border=True), prior)[0]
+    (reason,) = sigma_reasons(terms, sigma, max_sigma_m=10.0)
+    assert reason.startswith(REASONS["partial"]) and f"{sigma:.2f} m" in reason
+    occluded = _with(border=True, front_share=1.0)
+    terms = error_terms(occluded, CAR)
+    sigma = object_sigmas(occluded, CAR)[0]
+    (reason,) = sigma_reasons(terms, sigma, max_sigma_m=0.01)
+    assert REASONS["occluder"] in reason and REASONS["partial"] in reason
 
 
 def test_diagnostics_json_has_no_nan():

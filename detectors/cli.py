@@ -21,7 +21,13 @@ def add_detector_options(p: argparse.ArgumentParser, model_default: str | None =
     p.add_argument("--layout", default="auto", help="output layout (default: from the shapes)")
     p.add_argument("--conf", type=float, default=None, help="score threshold (default: family's)")
     p.add_argument("--iou", type=float, default=0.5, help="NMS IoU threshold")
-    p.add_argument("--classes", nargs="+", default=None, help="keep only these class names/ids")
+    p.add_argument(
+        "--classes",
+        nargs="+",
+        default=None,
+        help="keep only these class names/ids (default: every class; fuse --model keeps "
+        "the road-scene ones)",
+    )
     p.add_argument("--names", type=Path, default=None, help="class names file (.names/.yaml)")
     p.add_argument("--tile", choices=["auto", "on", "off"], default="auto", help="tile wide images")
     p.add_argument("--input-size", type=int, default=None, help="for dynamic-size models")

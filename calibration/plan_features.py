@@ -156,8 +156,11 @@ def scan_pattern(clouds: Sequence, min_range_m: float = 1.0) -> ScanPattern:
 
 
 def _ground(xyz: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """The ground plane below the sensor (z up): a RANSAC plane within 15 deg of level
-    holding most returns seen 3+ deg below the horizon, or None."""
+    """The ground plane below the sensor (z up), or None: the RANSAC plane within 15 deg of
+    level of the returns seen 3+ deg below the horizon, taken as the ground when it holds a
+    tenth of them (at least 200) and almost nothing lies under it (under 1 % of all returns
+    more than 10 cm below: a floor, not a table top or a bench; a cluttered room leaves the
+    floor far fewer than half of the low returns)."""
     from lidarcam.plane import fit_plane_ransac
 
     below = xyz[elevation_azimuth(xyz)[0] < np.radians(-3.0)]
@@ -166,11 +169,13 @@ def _ground(xyz: np.ndarray) -> tuple[np.ndarray, float] | None:
     fit = fit_plane_ransac(
         below, 0.05, np.random.default_rng(0), axis=np.array([0.0, 0.0, 1.0]), max_tilt_deg=15.0
     )
-    if fit is None or fit[2].sum() < 0.3 * len(below):
+    if fit is None or fit[2].sum() < max(200, 0.1 * len(below)):
         return None
     n, d = fit[0], fit[1]
     if n[2] < 0:
         n, d = -n, -d
+    if np.count_nonzero(xyz @ n - d < -0.1) > 0.01 * len(xyz):
+        return None
     return (n, float(d)) if d < -0.2 else None
 
 

@@ -149,8 +149,15 @@ def plan_figure(
         for e in plan.scan.elevations_rad:  # the scan fan
             ax_side.plot([0, far * np.cos(e)], [0, far * np.sin(e)], color="tab:cyan", lw=0.6)
         if plan.scan.ground_lidar is not None:
+            # the ground's height along the camera's viewing direction (it may be tilted)
             n, d = plan.scan.ground_lidar
-            ax_side.axhline(d / n[2], color="tab:brown", lw=1)
+            fwd = T_lidar_cam[:3, 2]
+            along = n[0] * np.cos(np.arctan2(fwd[1], fwd[0])) + n[1] * np.sin(
+                np.arctan2(fwd[1], fwd[0])
+            )
+            r = np.array([0.0, far])
+            ax_side.plot(r, (d - r * along) / n[2], color="tab:brown", lw=1.5)
+            ax_side.text(0.1, d / n[2] + 0.05, "ground", color="tab:brown", fontsize=8)
     ax_top.plot(0, 0, "k^")
     ax_top.set_xlim(far, -far)  # y left is on the left of the plot
     ax_top.set_ylim(-0.5, far)

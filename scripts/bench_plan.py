@@ -5,7 +5,10 @@ first 3 are calibrated, :func:`lidarcam.calibration.plan_next_poses` proposes th
 ``--n-planned`` poses from them (one plan, greedy order), each proposed pose is simulated
 (``dataclasses.replace(sim, poses_T_cam_board=...)``, its own noise streams) and the
 calibration is repeated with 3 random + the first m planned (m = 1 .. n), against 3 .. 12
-random. Every calibration is the library's (image and LiDAR sides on the rendered image and
+random. The start is what a user gets: the first 3 random captures with the board found on
+both sides; when the tool refuses to calibrate them (a wrong object taken for the board,
+which the others contradict), one is retaken (the next random capture in its place).
+Every calibration is the library's (image and LiDAR sides on the rendered image and
 swept cloud, the guided second pass, the joint solve). Logs, per planned capture, how many
 boards the solve used and the translation std the plan predicted against the fit's. Writes
 ``OUT/bench_plan.json``, ``OUT/bench_plan.png`` (error against the number of captures) and
@@ -99,11 +102,14 @@ def run_seed(
         e, _, why = error(rand[:n])
         curve_random[n] = e
         log.info("seed %d random %d: %s", seed, n, e or why)
-    e3, fit3, why = error(rand[:3])
-    if fit3 is None:  # the library could not calibrate the 3 random captures: not counted
-        log.warning("seed %d: the first 3 random captures do not calibrate (%s)", seed, why)
+    start, e3, fit3, why = first_start(rand, error)
+    if fit3 is None:  # no 3 of the random captures calibrate: not counted
+        log.warning("seed %d: no 3 random captures calibrate (%s)", seed, why)
         return {"seed": seed, "random": curve_random, "start_failed": why}
+    if start != [0, 1, 2]:
+        log.info("seed %d: start from random captures %s (%s)", seed, start, why)
     res3, good3 = fit3
+    rand_start = [rand[i] for i in start]
     feats = [good3[i].features for i in res3.used]
     tp, cp = time.perf_counter(), time.process_time()
     plan = plan_next_poses(
@@ -111,7 +117,7 @@ def run_seed(
         res3.T_cam_lidar,
         sim.camera,
         sim.board,
-        scan_pattern([o.cloud for o in rand[:3]]),
+        scan_pattern([o.cloud for o in rand_start]),
         PlanSettings(n_poses=n_planned, **(plan_overrides or {})),
         None,
         res3.sigmas,
@@ -122,7 +128,7 @@ def run_seed(
     planned = [outcome(sim2, n_random + k) for k in range(len(planned_T))]
     curve_planned, detail = {3: e3}, {}
     for m in range(1, len(planned) + 1):
-        e, fit, why = error(rand[:3] + planned[:m])
+        e, fit, why = error(rand_start + planned[:m])
         curve_planned[3 + m] = e
         log.info("seed %d planned 3+%d: %s", seed, m, e or why)
         if fit is not None:  # used boards, and the plan's predicted std against the fit's
@@ -138,6 +144,7 @@ def run_seed(
     return {
         "seed": seed,
         "random": curve_random,
+        "start": start,
         "planned": curve_planned,
         "planned_failed": [o.id for o in planned if o.features is None],
         "planned_detail": detail,
@@ -147,6 +154,26 @@ def run_seed(
         "seconds": time.perf_counter() - t0,
         "cpu_s": time.process_time() - c0,
     }
+
+
+def first_start(rand, error):
+    """The 3 random captures the planned run starts from, as a user gets them: the first 3
+    whose board both sides found, and when the tool refuses to calibrate those (a wrong object
+    taken for the board contradicts the others), one of them retaken: the next capture in its
+    place, trying each place (fewest captures taken first). Returns (indices, error, fit,
+    why the earlier starts failed or None)."""
+    import itertools
+
+    usable = [i for i, o in enumerate(rand) if o.features is not None][:8]
+    refused = []
+    for combo in sorted(itertools.combinations(usable, 3), key=lambda c: (max(c), c)):
+        e, fit, why = error([rand[i] for i in combo])
+        if fit is not None:
+            skipped = sorted(set(range(max(combo))) - set(usable))
+            notes = [f"captures {skipped}: no board found"] if skipped else []
+            return list(combo), e, fit, "; ".join(notes + refused) or None
+        refused.append(f"{list(combo)}: {why}")
+    return None, None, None, "; ".join(refused) or "fewer than 3 captures with a board"
 
 
 def summary_table(runs: list[dict]) -> str:

@@ -189,6 +189,38 @@ def test_scan_pattern_from_ring_field_and_histogram():
         scan_pattern([PointCloud(np.zeros((5, 3)))])
 
 
+def test_the_ground_of_a_cluttered_room():
+    """A lab: the floor 1.2 m below the sensor holds under a third of the low returns (walls,
+    cupboards and people in most directions hold the rest): it is the ground the plan keeps
+    boards above; a bench top with the floor under it is not taken for the ground."""
+    rng = np.random.default_rng(1)
+    elev = np.radians(np.arange(-15.0, 16.0, 2.0))
+    az = np.radians(np.arange(-180, 180, 0.4))
+    E, A = np.meshgrid(elev, az, indexing="ij")
+    dirs = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3)
+    to_floor = np.where(dirs[:, 2] < 0, -1.2 / np.minimum(dirs[:, 2], -1e-9), np.inf)
+    # vertical surfaces 2-5 m away in 80 % of the 10-degree sectors, open floor in the rest
+    sector = (np.degrees(A.reshape(-1)) // 10).astype(int) + 18
+    wall_r = np.where(rng.uniform(size=36) < 0.8, rng.uniform(2.0, 5.0, 36), np.inf)[sector]
+    wall_r = wall_r / np.maximum(np.cos(E.reshape(-1)), 1e-9)  # along the ray
+    r = np.minimum(np.minimum(to_floor, wall_r), 30.0)
+    xyz = dirs * r[:, None] + rng.normal(0, 0.01, dirs.shape)
+    on_floor = to_floor < wall_r
+    low = dirs[:, 2] < np.sin(np.radians(-3.0))
+    assert 0.1 < on_floor[low].mean() < 0.3  # the old rule wanted 30 %
+    scan = scan_pattern([PointCloud(xyz)])
+    assert scan.ground_lidar is not None
+    n, d = scan.ground_lidar
+    assert n[2] > 0.999 and d == pytest.approx(-1.2, abs=0.03)
+    # a bench top 0.6 m below the sensor, better supported than the floor under it
+    bench = np.column_stack(
+        [rng.uniform(2, 4, 3000), rng.uniform(-2, 2, 3000), np.full(3000, -0.6)]
+    )
+    floor = np.column_stack([rng.uniform(4, 6, 500), rng.uniform(-2, 2, 500), np.full(500, -1.2)])
+    scan = scan_pattern([PointCloud(np.vstack([xyz[~on_floor], bench, floor]))])
+    assert scan.ground_lidar is None or scan.ground_lidar[1] == pytest.approx(-1.2, abs=0.03)
+
+
 def test_detection_weight_discounts_boards_few_rings_cross():
     """A near board crossed by many rings keeps its information; the same board farther
     away, crossed by fewer rings, is discounted, the more the farther."""

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .common_terms import COMMON_NAMES
+
 EFFECT_NAMES = ("tilt_x_rad", "tilt_y_rad", "spin_rad", "shift_x_m", "shift_y_m", "sight_m")
 
 
@@ -67,3 +69,46 @@ def ml_variance(est: np.ndarray, var: np.ndarray, weight: np.ndarray | None = No
     tot = var[None, :] + grid[:, None] * w[None, :]
     ll = -0.5 * (np.log(tot) + est[None, :] ** 2 / tot).sum(axis=1)
     return float(grid[int(np.argmax(ll))])
+
+
+def fit_offsets(blocks, fits):
+    """The offsets' variance per component and the common terms, from the captures' local
+    fits (:func:`.predicted.estimate_noise`): ``blocks`` (per capture its rows' ``A_e``,
+    ``A_b``, ``G``, ``D`` and ``sight_var``), ``fits`` (per capture its board pose and offset
+    (12,) and their covariance).
+
+    A generalised least-squares fit of the common terms (``COMMON_NAMES``, with the
+    extrinsic's 6) to the captures' estimated offsets, alternated with the maximum-likelihood
+    variance (:func:`ml_variance`) of what is left (x 6n / (6n - 9): the fitted terms).
+
+    Returns (Q (6,) the offsets' variance per component (``EFFECT_NAMES``; the sight one for
+    a capture of the reference sight variance), (g (3,) the common terms' estimate, cov_g
+    (3, 3) its covariance, the extrinsic marginalised), the reference sight variance or
+    None)."""
+    n = len(blocks)
+    est = np.array([theta[6:] for theta, *_ in fits])
+    var = np.array([np.diag(cov)[6:] for _, cov, *_ in fits])
+    F, info = [], []
+    for b, (_, cov, *_) in zip(blocks, fits):
+        L = np.hstack([b.A_b, b.D])
+        A_g = np.column_stack([b.A_e, b.G])
+        F.append((cov @ (L.T @ A_g))[6:])  # how the offsets respond to the common terms
+        H = L.T @ L
+        Hbb = H[:6, :6] + 1e-12 * np.eye(6)
+        info.append(H[6:, 6:] - H[6:, :6] @ np.linalg.solve(Hbb, H[:6, 6:]))
+    sv = np.array([b.sight_var for b in blocks])
+    ok = np.isfinite(sv) & (sv > 0)
+    ref = float(np.median(sv[ok])) if ok.any() else None
+    wt = np.ones((n, 6))  # per capture the weight of each component's variance
+    if ref is not None:
+        wt[ok, 5] = sv[ok] / ref
+    Q = np.zeros(6)
+    p = 6 + len(COMMON_NAMES)
+    for _ in range(3):
+        W = [I @ np.linalg.inv(np.eye(6) + np.diag(Q * w) @ I) for I, w in zip(info, wt)]
+        M = sum(f.T @ w @ f for f, w in zip(F, W))
+        g = -np.linalg.lstsq(M, sum(f.T @ w @ e for f, w, e in zip(F, W, est)), rcond=1e-10)[0]
+        left = est + np.array([f @ g for f in F])
+        dof = 6 * n / max(6 * n - p, 1)  # the fitted common terms and extrinsic
+        Q = np.array([ml_variance(left[:, j], var[:, j], wt[:, j]) for j in range(6)]) * dof
+    return Q, (g[6:], np.linalg.pinv(M, rcond=1e-10)[6:, 6:]), ref

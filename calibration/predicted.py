@@ -11,8 +11,9 @@ the corners' noise), so its points are not independent. The noise model (:class:
   board centre), std per component the maximum-likelihood one of the captures' estimated
   offsets given their white-noise variance (floors :class:`PredictionSettings`);
 - common terms no number of captures averages away (:mod:`.common_terms`: range offset,
-  depth scale, view-angle offset), fitted to the captures' offsets, counted by their shrunk
-  second moment (plus a floor each).
+  depth scale, view-angle offset), fitted to the captures' offsets, counted by their
+  empirical-Bayes posterior mean's outer product (shrunk most along what the captures cannot
+  tell apart) plus a floor each.
 
 The solver weights every row as independent: the predicted covariance is the sandwich
 ``S^-1 (S + sum_k u_k Q u_k^T + C Sc C^T) S^-1`` (``S`` the extrinsic's information, board
@@ -39,7 +40,7 @@ from lidarcam.camera import CameraModel
 from lidarcam.errors import ConfigError
 from lidarcam.geometry import check_transform
 
-from .capture_offsets import EFFECT_NAMES, ml_variance, offset_columns
+from .capture_offsets import EFFECT_NAMES, fit_offsets, offset_columns
 from .common_terms import COMMON_NAMES, common_moment
 from .features import CaptureFeatures
 from .joint import JOINT_TERMS, joint_linearisation
@@ -88,8 +89,8 @@ class NoiseModel:
             offset along every ray, m; a depth scale of the camera's boards against the
             LiDAR's, relative; an offset along the board normal of (1 - cos(view angle)) x
             this, m), counted on top of their estimate.
-        common: (3, 3) what the captures show of the common terms: their estimate's second
-            moment shrunk by what its noise alone gives (:func:`.common_terms.common_moment`),
+        common: (3, 3) what the captures show of the common terms: m m^T, m their
+            estimate shrunk where its noise dominates (:func:`.common_terms.common_moment`),
             or None.
         common_estimate, common_estimate_cov: (3,) that estimate and (3, 3) its covariance.
         sight_ref_var: the sight component's ``effect_std`` is for a capture of this
@@ -340,8 +341,8 @@ def estimate_noise(
     The common terms (``COMMON_NAMES``) are fitted to the captures' offsets
     (generalised least squares, with the extrinsic's 6), and each offset component's std is
     the maximum-likelihood one of what is left (x 6n / (6n - 9): the fitted terms), not below
-    the settings' floors; the common terms count by their estimate's shrunk second moment
-    (:func:`.common_terms.common_moment`) plus the floors.
+    the settings' floors; the common terms count by their estimate shrunk towards 0 where
+    its noise dominates (:func:`.common_terms.common_moment`) plus the floors.
     """
     s = settings or PredictionSettings()
     T = check_transform(T_cam_lidar, "T_cam_lidar", tol=1e-4)
@@ -368,7 +369,8 @@ def estimate_noise(
                 new[name] = max(mad * sig[name], floors[name])
         sig = new
         blocks, fits = _local_fits(captures, T, camera, board, sig, s)
-    est, var, offsets, (g, cov_g), n, ref = _offsets(blocks, fits, s)
+    offsets, (g, cov_g), ref = fit_offsets(blocks, fits)
+    n = len(blocks)
     floor = np.array(
         [np.radians(s.capture_tilt_floor_deg)] * 3 + [s.capture_shift_floor_m] * 3, dtype=float
     )
@@ -395,41 +397,6 @@ def _local_fits(captures, T, camera, board, sig, s: PredictionSettings):
         leverage = np.einsum("ij,jk,ik->i", L, cov, L)  # rows' share of the fit
         fits.append((theta, cov, b.r + L @ theta, leverage))
     return blocks, fits
-
-
-def _offsets(blocks, fits, s: PredictionSettings):
-    """Per capture the estimated random offset (n, 6) and its white-noise variance (n, 6),
-    the offsets' variance per component (6,) and the common terms (``COMMON_NAMES``):
-    a generalised least-squares fit of the common terms (with the extrinsic's 6) to the
-    captures' offsets, alternated with the maximum-likelihood variances of what is left."""
-    n = len(blocks)
-    est = np.array([theta[6:] for theta, *_ in fits])
-    var = np.array([np.diag(cov)[6:] for _, cov, *_ in fits])
-    F, info = [], []
-    for b, (_, cov, *_) in zip(blocks, fits):
-        L = np.hstack([b.A_b, b.D])
-        A_g = np.column_stack([b.A_e, b.G])
-        F.append((cov @ (L.T @ A_g))[6:])  # how the offsets respond to the common terms
-        H = L.T @ L
-        Hbb = H[:6, :6] + 1e-12 * np.eye(6)
-        info.append(H[6:, 6:] - H[6:, :6] @ np.linalg.solve(Hbb, H[:6, 6:]))
-    sv = np.array([b.sight_var for b in blocks])
-    ok = np.isfinite(sv) & (sv > 0)
-    ref = float(np.median(sv[ok])) if ok.any() else None
-    wt = np.ones((n, 6))  # per capture the weight of each component's variance
-    if ref is not None:
-        wt[ok, 5] = sv[ok] / ref
-    Q = np.zeros(6)
-    p = 6 + len(COMMON_NAMES)
-    for _ in range(3):
-        W = [I @ np.linalg.inv(np.eye(6) + np.diag(Q * w) @ I) for I, w in zip(info, wt)]
-        M = sum(f.T @ w @ f for f, w in zip(F, W))
-        g = -np.linalg.lstsq(M, sum(f.T @ w @ e for f, w, e in zip(F, W, est)), rcond=1e-10)[0]
-        left = est + np.array([f @ g for f in F])
-        dof = 6 * n / max(6 * n - p, 1)  # the fitted common terms and extrinsic
-        Q = np.array([ml_variance(left[:, j], var[:, j], wt[:, j]) for j in range(6)]) * dof
-    # the common terms' estimate and its covariance (the extrinsic marginalised)
-    return left, var, Q, (g[6:], np.linalg.pinv(M, rcond=1e-10)[6:, 6:]), n, ref
 
 
 def predict_std(

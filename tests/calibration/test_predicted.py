@@ -99,17 +99,40 @@ def test_ring_unknowns_add_their_uncertainty(captures, noise):
 
 
 def test_common_terms_count_only_beyond_their_noise():
-    """The common terms' estimate counts by its second moment less what its noise alone
-    gives (along the estimate only); ``keep`` leaves terms out (rows and columns 0)."""
+    """The common terms' estimate counts by its empirical-Bayes posterior mean m (m m^T):
+    0 when it is what noise gives, ~ g g^T when far beyond; ``keep`` leaves terms out (rows
+    and columns 0), and so does a term without noise (not determined)."""
     cov = np.diag([0.002, 0.0004, 0.002]) ** 2
     sd = np.sqrt(np.diag(cov))
     assert np.all(common_moment(sd * [1.0, -0.5, 0.8], cov) == 0)  # z^2 = 1.9 < 3: noise
-    g = sd * [10.0, 0.0, 0.0]  # z^2 = 100: (1 - 3 / 100) g g^T
-    assert np.allclose(common_moment(g, cov), 0.97 * np.outer(g, g))
+    g = sd * [10.0, 0.0, 0.0]  # independent: tau^2 = 100 / 3 - 1, m = (1 - 3 / 100) g
+    assert np.allclose(common_moment(g, cov), (1 - 3 / 100) ** 2 * np.outer(g, g), rtol=2e-3)
     kept = common_moment(sd * [10.0, 3.0, 0.0], cov, keep=(1, 2))  # z^2 = 9 over 2 terms
     assert np.all(kept[0] == 0) and np.all(kept[:, 0] == 0)
-    assert np.isclose(kept[1, 1], (1 - 2 / 9) * (3 * sd[1]) ** 2)
+    assert np.isclose(kept[1, 1], ((1 - 2 / 9) * 3 * sd[1]) ** 2, rtol=5e-3)
+    blind = np.diag([0.002, 0.0, 0.002]) ** 2  # the depth scale not determined
+    assert np.all(common_moment(sd * [10.0, 5.0, 0.0], blind)[1] == 0)
     assert common_moment(None, cov) is None
+
+
+def test_common_terms_shrink_most_where_their_noise_is():
+    """Two terms the captures barely tell apart (correlation -0.95, as a range offset and a
+    depth scale at similar distances) and a true offset only in their well-determined
+    combination: that combination is kept, the weak one's noise mostly is not (the earlier
+    rule, (1 - 3 / z^2) g g^T, kept all of it: ~1.0x its noise variance); seeded."""
+    rng = np.random.default_rng(0)
+    sd = np.array([0.01, 0.002, 0.01])
+    corr = np.array([[1.0, -0.95, 0.0], [-0.95, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    cov = corr * np.outer(sd, sd)
+    lam, U = np.linalg.eigh(corr)
+    strong, weak = U[:, 0] / sd, U[:, -1] / sd  # functionals of the terms
+    theta = sd * U[:, 0] * 8 * np.sqrt(lam[0])  # 8 sigma along the strong one, 0 along weak
+    chol = np.linalg.cholesky(cov)
+    moments = [common_moment(theta + chol @ rng.normal(size=3), cov) for _ in range(1000)]
+    weak_share = np.mean([weak @ m @ weak for m in moments]) / (weak @ cov @ weak)
+    strong_share = np.mean([strong @ m @ strong for m in moments]) / (strong @ theta) ** 2
+    assert weak_share < 0.5
+    assert 0.9 < strong_share < 1.1
 
 
 def test_a_common_range_offset_the_captures_show(captures):

@@ -12,6 +12,7 @@ import numpy as np
 
 from lidarcam.board import Board
 from lidarcam.calibration.lidar_settings import LidarBoardSettings
+from lidarcam.calibration.lidar_stubs import board_explains_stub, stub_rings
 from lidarcam.calibration.rectangle import (
     RectangleFit,
     convex_hull_2d,
@@ -152,9 +153,15 @@ def evaluate_piece(
         return cand
     cand.hull_q = hull_q
     fit_and_check(cand, board, settings, n_refine)
-    # Points outside the fitted rectangle (strict test, also after a relaxed screening pass):
-    # try the densest board-sized window instead.
-    if trim and cand.rect.outside_max_m > settings.size_tolerance_m:
+    if trim:  # rings that only graze the board's plane (a stand): refit without them
+        cut = _without_stubs(
+            points, index, pts, q, rings, cand, board, settings, up, n_refine, ring_field
+        )
+        if cut is not None:
+            return cut
+    # Points outside the fitted rectangle (strict test, also after a relaxed screening pass),
+    # or a rectangle too large along one side: try the densest board-sized window instead.
+    if trim and (cand.rect.outside_max_m > settings.size_tolerance_m or _too_large(cand)):
         trimmed = _trimmed(
             points, index, q, rings, cluster, ring_field, board, settings, up, n_refine
         )
@@ -179,6 +186,47 @@ def _trimmed(points, index, q, rings, cluster, ring_field, board, settings, up, 
         points, index[keep], cluster, ring_field, board, settings, up, n_refine, trim=False
     )
     return trimmed if trimmed.hull_q is not None else None
+
+
+def _too_large(cand: BoardCandidate) -> bool:
+    """Whether the fitted rectangle failed the size check for being too large."""
+    return not cand.size_ok and cand.size_reason.startswith("too large")
+
+
+def _without_stubs(points, index, pts, q, rings, cand, board, settings, up, n_refine, ring_field):
+    """``cand`` refitted without its stub rings (a post, a tripod leg or a hand where it
+    crosses the board's plane, :mod:`~lidarcam.calibration.lidar_stubs`) that no placement of
+    the board, at the angle refitted without them, explains (outermost first, one at a time:
+    a stub the board explains is its corner, and keeps the rings beyond it); None when there
+    are none or the refit is not a clean board."""
+    low, high, directions, gap = stub_rings(pts, q, rings, cand.normal, cand.basis)
+    half = np.asarray(board.board_size_m, dtype=np.float64) / 2.0
+    drop, best = [], None
+    for end in (low, high):
+        for r in end:
+            keep = ~np.isin(rings, drop + [r])
+            n_left = len(np.unique(rings[keep]))
+            if keep.sum() < settings.min_cluster_points or n_left < settings.min_rings:
+                break
+            n_fit = min(n_refine, 1)  # enough to tell; the kept cut gets the full fit below
+            cut = evaluate_piece(
+                points, index[keep], cand.cluster, ring_field, board, settings, up, n_fit, False
+            )
+            if cut.rect is None or not cut.size_ok:
+                break
+            c, s = np.cos(cut.rect.theta_rad), np.sin(cut.rect.theta_rad)
+            axes = (np.array([[c, s], [-s, c]]) @ cut.basis) @ cand.basis.T  # in q coordinates
+            axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+            stub = q[rings == r] @ axes.T
+            if board_explains_stub(q[keep] @ axes.T, stub, axes @ directions[r], half, gap):
+                break
+            drop, best = drop + [r], cut
+    if best is not None and n_refine > 1:
+        best = evaluate_piece(
+            points, best.index, cand.cluster, ring_field, board, settings, up, n_refine, False
+        )
+        best = best if best.rect is not None and best.size_ok else None
+    return best
 
 
 def fit_and_check(cand: BoardCandidate, board: Board, settings: LidarBoardSettings, n_refine: int):

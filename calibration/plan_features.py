@@ -158,9 +158,9 @@ def scan_pattern(clouds: Sequence, min_range_m: float = 1.0) -> ScanPattern:
 def _ground(xyz: np.ndarray) -> tuple[np.ndarray, float] | None:
     """The ground plane below the sensor (z up), or None: the RANSAC plane within 15 deg of
     level of the returns seen 3+ deg below the horizon, taken as the ground when it holds a
-    tenth of them (at least 200) and almost nothing lies under it (under 1 % of all returns
-    more than 10 cm below: a floor, not a table top or a bench; a cluttered room leaves the
-    floor far fewer than half of the low returns)."""
+    tenth of them (at least 200) and almost nothing lies under it (under 1 % of the returns
+    within 10 m more than 10 cm below: a floor, not a table top or a bench; a cluttered room
+    leaves the floor far fewer than half of the low returns)."""
     from lidarcam.plane import fit_plane_ransac
 
     below = xyz[elevation_azimuth(xyz)[0] < np.radians(-3.0)]
@@ -174,7 +174,8 @@ def _ground(xyz: np.ndarray) -> tuple[np.ndarray, float] | None:
     n, d = fit[0], fit[1]
     if n[2] < 0:
         n, d = -n, -d
-    if np.count_nonzero(xyz @ n - d < -0.1) > 0.01 * len(xyz):
+    near = np.hypot(xyz[:, 0], xyz[:, 1]) < 10.0  # where boards are held (a road may fall away)
+    if np.count_nonzero((xyz @ n - d < -0.1) & near) > 0.01 * np.count_nonzero(near):
         return None
     return (n, float(d)) if d < -0.2 else None
 

@@ -20,8 +20,9 @@ The solver weights every row as independent: the predicted covariance is the san
 poses marginalised; ``u_k`` how capture k's offset moves the estimate, ``C`` how the common
 terms do, ``Sc`` their moment) x ``inflation`` = nu / (nu - 2), nu = 6n - 9. With the
 per-ring range corrections estimated (``rings``), each ring's correction is an unknown with
-its prior, marginalised (:mod:`.ring_information`), and carries the range offset. Not
-modelled: the solver's per-capture sigmas. Captures add (:class:`Information`), so a
+its prior, marginalised (:mod:`.ring_information`), and carries the range offset. The
+solver's per-capture image sigmas (its default) are modelled (:func:`image_sigma_ratios`);
+per-capture LiDAR sigmas (opt-in) are not. Captures add (:class:`Information`), so a
 hypothetical capture is cheap (the planner's ``predict_std(..., extra=[...])``).
 
 Order of the covariance: (rx, ry, rz, tx, ty, tz), rad about the camera axes and m (as
@@ -161,7 +162,37 @@ def _linearise(captures, T, camera, board, sigmas, solver) -> _Linear:
     keys = [k for k in JOINT_TERMS if k in raw]
     r = np.concatenate([raw[k] / sigmas[k] for k in keys])
     terms = np.concatenate([np.full(raw[k].size, JOINT_TERMS.index(k)) for k in keys])
-    return _Linear(jac.tocsr(), r, caps[: r.size], terms, Rb, tb)
+    caps = caps[: r.size]
+    jac = jac.tocsr()
+    if "image" in solver.capture_sigma_terms and "image" in raw:
+        # the solver's per-capture image sigmas: each capture's rows weighted by its own
+        # scatter (its PnP RMS against the captures' median, shrunk towards the pooled sigma
+        # as residuals.capture_sigmas does); a hypothetical capture (the planner's, at the
+        # median RMS) keeps the pooled one
+        from scipy.sparse import diags
+
+        scale = np.ones(r.size)
+        rows = np.flatnonzero(terms == JOINT_TERMS.index("image"))
+        ratio = image_sigma_ratios(captures, raw["image"].size, solver.capture_sigma_prior_rows)
+        scale[rows] = 1.0 / ratio[caps[rows]]
+        r = r * scale
+        jac = (diags(scale) @ jac).tocsr()
+    return _Linear(jac, r, caps, terms, Rb, tb)
+
+
+def image_sigma_ratios(captures, n_image_rows: int, prior_rows: float) -> np.ndarray:
+    """(n,) each capture's image sigma over the pooled one, as the solver weights them with
+    per-capture image sigmas (``SolverSettings.capture_sigma_terms``): its PnP RMS (at least
+    0.05 px) over the captures' median, shrunk towards 1 as if the pooled sigma were
+    ``prior_rows`` more rows; 1 for a capture without a finite RMS."""
+    rms = np.array([c.image.reprojection_rms_px for c in captures], dtype=np.float64)
+    ok = np.isfinite(rms)
+    if not ok.any():
+        return np.ones(len(captures))
+    rel = np.where(ok, np.maximum(rms, 0.05), np.nan) / max(float(np.median(rms[ok])), 0.05)
+    rel = np.where(ok, rel, 1.0)
+    m = n_image_rows / max(len(captures), 1)  # rows per capture
+    return np.sqrt((m * rel**2 + prior_rows) / (m + prior_rows))
 
 
 def _blocks(lin: _Linear, board: Board, ring_cols=None) -> list[_CaptureBlock]:

@@ -26,9 +26,13 @@ class SolverSettings:
             (``image``, ``plane``, ``edge``, ``corner``) whose rows are weighted per capture by
             that capture's own scatter (its PnP RMS, then its residuals' MAD), shrunk towards
             the term's pooled sigma as if that were ``capture_sigma_prior_rows`` more rows
-            (:func:`.residuals.capture_sigmas`). Default () = one pooled sigma per term: all
-            four lower the error RMS 10-20 % on simulated captures but raise the real ACFR
-            captures' reprojection error 3-5 %.
+            (:func:`.residuals.capture_sigmas`). Default ``("image",)``: a far or poorly
+            imaged board's corners count by their own scatter (on the simulated plan bench
+            a start capture whose corners scattered 5x the others' held one seed at 0.21 deg;
+            on the real ACFR captures 2.63 px against 2.61 with one pooled sigma); all four
+            terms lower the error RMS 10-20 % on simulated captures but raise the ACFR
+            reprojection error 3-5 %. The predicted sigma models the image term's weights
+            (:func:`.predicted.image_sigma_ratios`).
         edge_offset: in the joint refinement, estimate a common outward offset of the ring
             end points from the board edges (a beam footprint: the median signed edge
             residual of the first solve) and measure the edge term from the board grown by it.
@@ -56,7 +60,7 @@ class SolverSettings:
     f_scale: float = 2.5
     max_points_per_capture: int = 500
     reestimate_sigmas: bool = True
-    capture_sigma_terms: tuple[str, ...] = ()
+    capture_sigma_terms: tuple[str, ...] = ("image",)
     capture_sigma_prior_rows: float = 10.0
     edge_offset: bool = True
     reject_outliers: bool = True

@@ -67,6 +67,33 @@ def test_predicted_std_shrinks_with_more_captures(captures, noise):
     assert set(stds[0].to_dict()) == {"translation_m", "rotation_deg"}
 
 
+def test_per_capture_image_sigmas_weight_as_the_solver_does(captures, noise):
+    """With the solver's per-capture image sigmas (the default), a capture whose corners
+    scatter 4x more counts less: the prediction is that of the pooled weights when every
+    capture has the same PnP RMS, and grows when one capture's image is poor."""
+    from lidarcam.calibration.predicted import image_sigma_ratios
+    from lidarcam.calibration.settings import SolverSettings
+
+    def with_rms(caps, rms):
+        return [
+            replace(c, image=replace(c.image, reprojection_rms_px=r)) for c, r in zip(caps, rms)
+        ]
+
+    same = with_rms(captures[:6], [0.1] * 6)
+    assert np.allclose(image_sigma_ratios(same, 6 * 70, 10.0), 1.0)
+    pooled = PredictionSettings(solver=SolverSettings(capture_sigma_terms=()))
+    per = PredictionSettings()
+    assert "image" in per.solver.capture_sigma_terms
+    a = predict_std(same, T_TRUE, CAMERA, BOARD, settings=per, noise=noise)
+    b = predict_std(same, T_TRUE, CAMERA, BOARD, settings=pooled, noise=noise)
+    np.testing.assert_allclose(a.covariance, b.covariance, rtol=1e-9)
+    poor = with_rms(captures[:6], [0.1] * 5 + [0.4])
+    ratios = image_sigma_ratios(poor, 6 * 70, 10.0)
+    assert ratios[-1] > 3.0 and np.allclose(ratios[:-1], 1.0)  # against the median
+    c = predict_std(poor, T_TRUE, CAMERA, BOARD, settings=per, noise=noise)
+    assert np.trace(c.covariance) > np.trace(a.covariance)
+
+
 def test_extra_captures_add_information_cheaply(captures, noise):
     base = predict_std(captures[:6], T_TRUE, CAMERA, BOARD, noise=noise)
     more = predict_std(captures[:6], T_TRUE, CAMERA, BOARD, noise=noise, extra=captures[6:9])

@@ -151,10 +151,8 @@ def plan_figure(
         if plan.scan.ground_lidar is not None:
             # the ground's height along the camera's viewing direction (it may be tilted)
             n, d = plan.scan.ground_lidar
-            fwd = T_lidar_cam[:3, 2]
-            along = n[0] * np.cos(np.arctan2(fwd[1], fwd[0])) + n[1] * np.sin(
-                np.arctan2(fwd[1], fwd[0])
-            )
+            azimuth = np.arctan2(T_lidar_cam[1, 2], T_lidar_cam[0, 2])
+            along = n[0] * np.cos(azimuth) + n[1] * np.sin(azimuth)
             r = np.array([0.0, far])
             ax_side.plot(r, (d - r * along) / n[2], color="tab:brown", lw=1.5)
             ax_side.text(0.1, d / n[2] + 0.05, "ground", color="tab:brown", fontsize=8)

@@ -45,6 +45,7 @@ from .capture_offsets import EFFECT_NAMES, fit_offsets, offset_columns
 from .common_terms import COMMON_NAMES, common_moment
 from .features import CaptureFeatures
 from .joint import JOINT_TERMS, joint_linearisation
+from .residuals import shrunk_sigma
 from .ring_information import embed_rings, ring_marginal_covariance, ring_row_shares
 from .settings import PredictionSettings, SolverSettings
 
@@ -154,7 +155,7 @@ class _Linear:
 
 
 def _linearise(captures, T, camera, board, sigmas, solver) -> _Linear:
-    from scipy.sparse import csr_matrix, hstack
+    from scipy.sparse import csr_matrix, diags, hstack
 
     raw, jac, caps, Rb, tb = joint_linearisation(captures, T, camera, board, sigmas, solver)
     if jac.shape[1] == 6 + 6 * len(captures):  # no LiDAR rows: a zero range column
@@ -169,8 +170,6 @@ def _linearise(captures, T, camera, board, sigmas, solver) -> _Linear:
         # scatter (its PnP RMS against the captures' median, shrunk towards the pooled sigma
         # as residuals.capture_sigmas does); a hypothetical capture (the planner's, at the
         # median RMS) keeps the pooled one
-        from scipy.sparse import diags
-
         scale = np.ones(r.size)
         rows = np.flatnonzero(terms == JOINT_TERMS.index("image"))
         ratio = image_sigma_ratios(captures, raw["image"].size, solver.capture_sigma_prior_rows)
@@ -183,16 +182,15 @@ def _linearise(captures, T, camera, board, sigmas, solver) -> _Linear:
 def image_sigma_ratios(captures, n_image_rows: int, prior_rows: float) -> np.ndarray:
     """(n,) each capture's image sigma over the pooled one, as the solver weights them with
     per-capture image sigmas (``SolverSettings.capture_sigma_terms``): its PnP RMS (at least
-    0.05 px) over the captures' median, shrunk towards 1 as if the pooled sigma were
-    ``prior_rows`` more rows; 1 for a capture without a finite RMS."""
+    0.05 px) over the captures' median, shrunk towards 1 as :func:`.residuals.capture_sigmas`
+    shrinks (``prior_rows``); 1 for a capture without a finite RMS."""
     rms = np.array([c.image.reprojection_rms_px for c in captures], dtype=np.float64)
     ok = np.isfinite(rms)
     if not ok.any():
         return np.ones(len(captures))
     rel = np.where(ok, np.maximum(rms, 0.05), np.nan) / max(float(np.median(rms[ok])), 0.05)
     rel = np.where(ok, rel, 1.0)
-    m = n_image_rows / max(len(captures), 1)  # rows per capture
-    return np.sqrt((m * rel**2 + prior_rows) / (m + prior_rows))
+    return shrunk_sigma(rel, n_image_rows / max(len(captures), 1), 1.0, prior_rows)
 
 
 def _blocks(lin: _Linear, board: Board, ring_cols=None) -> list[_CaptureBlock]:

@@ -258,6 +258,13 @@ def whitened_jacobian(
     return raw, r0, J
 
 
+def shrunk_sigma(own, n_rows, pooled, prior_rows):
+    """A capture's sigma from its own ``own`` over ``n_rows`` rows, shrunk towards ``pooled``
+    as if the pooled value were ``prior_rows`` more rows (arrays broadcast): the weights of
+    :func:`capture_sigmas`, and of their model in :func:`.predicted.image_sigma_ratios`."""
+    return np.sqrt((n_rows * own**2 + prior_rows * pooled**2) / (n_rows + prior_rows))
+
+
 def capture_sigmas(
     residuals: np.ndarray,
     capture: np.ndarray,
@@ -288,7 +295,5 @@ def capture_sigmas(
     for i in np.unique(capture):
         own = r[capture == i]
         mad = 1.4826 * float(np.median(own))
-        out[i] = np.sqrt(
-            (own.size * mad**2 + prior_rows * pooled_sigma**2) / (own.size + prior_rows)
-        )
+        out[i] = shrunk_sigma(mad, own.size, pooled_sigma, prior_rows)
     return np.maximum(out, floor)

@@ -16,6 +16,7 @@ from lidarcam.fusion.priors import ClassPrior
 from lidarcam.geometry import as_points, dot3
 
 TORSO_DEPTH_M = 0.25  # chest depth of an adult: the part of a person the LiDAR sees
+HEADING_MAX_POINTS = 160  # the L-shape criteria sum over at most this many points
 
 
 def nearest_range_m(points: np.ndarray, quantile: float = 0.02) -> float:
@@ -124,8 +125,8 @@ def object_box(
         # Too few points, or an object too small for its sides to show (people, cones):
         # face the sensor, so the nearest point is the middle of the front face.
         theta = math.atan2(float(q1.sum()) / n, float(q0.sum()) / n) % (math.pi / 2)
-    else:  # heading from at most 160 points (evenly picked): the criterion sums over them
-        step = max(1, n // 160)
+    else:  # heading from at most HEADING_MAX_POINTS (evenly picked): the criterion sums them
+        step = max(1, n // HEADING_MAX_POINTS)
         theta = _best_heading(q0[::step].copy(), q1[::step].copy())
     cos, sin = math.cos(theta), math.sin(theta)
     axes = np.array([[cos, sin], [-sin, cos]])
@@ -205,7 +206,6 @@ def _fit_inside_rays(full, spans, axes, basis, side_rays):
 # picked as the heading fit picks them.
 HEADING_SUPPORT = 0.95
 HEADING_STEP_DEG = 2.0
-HEADING_MAX_POINTS = 160
 _SPREAD = np.radians(np.arange(0.0, 90.0, HEADING_STEP_DEG))
 # float32: micrometres at these ranges, and several times faster here
 _SPREAD_COS, _SPREAD_SIN = np.cos(_SPREAD).astype(np.float32), np.sin(_SPREAD).astype(np.float32)

@@ -58,7 +58,7 @@ def check_rotation(R: np.ndarray, name: str = "rotation", tol: float = 1e-6) -> 
     return R
 
 
-_VALID_TRANSFORMS: dict[tuple[bytes, float], None] = {}  # the last few that passed
+_VALID_TRANSFORMS: set[tuple[bytes, float]] = set()  # the last few that passed
 
 
 def check_transform(T: np.ndarray, name: str = "transform", tol: float = 1e-6) -> np.ndarray:
@@ -80,7 +80,7 @@ def check_transform(T: np.ndarray, name: str = "transform", tol: float = 1e-6) -
     check_rotation(T[:3, :3], name, tol)
     if len(_VALID_TRANSFORMS) >= 64:
         _VALID_TRANSFORMS.clear()
-    _VALID_TRANSFORMS[key] = None
+    _VALID_TRANSFORMS.add(key)
     return T
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from lidarcam.camera import CameraModel
 from lidarcam.errors import DataError
 from lidarcam.geometry import as_points, check_transform, make_transform
+from lidarcam.jit import njit
 
 
 @dataclass(frozen=True)
@@ -120,75 +121,77 @@ def _project(pts, T_cam_lidar, camera, min_depth_m, rows):
     return projection, np.zeros((0, 2)), np.zeros(0, np.int64)
 
 
-def _homogeneous_pixels(pts: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """(3, N) rows ``u z``, ``v z``, ``z`` of ``M @ [p, 1]`` for every point: one matrix product
-    (BLAS) over the whole cloud, the hot path of fusion. An (N, C > 3) cloud whose extra
-    columns (intensity, ring, time) are finite is multiplied whole, by zero rows for them,
-    instead of copying its first three columns."""
-    C = pts.shape[1]
-    A = M[:, :3]
-    if C > 3 and pts.flags.c_contiguous:
-        W = np.zeros((3, C), dtype=pts.dtype)
-        W[:, :3] = A
-        with np.errstate(invalid="ignore", over="ignore"):
-            H = W @ pts.T
-            finite = np.isfinite(H[2].sum())
-        if finite:  # NaN/inf in an extra column: 0 * NaN is NaN
-            H += M[:, 3:4]
-            return H
-    H = A @ np.ascontiguousarray(pts[:, :3]).T
-    H += M[:, 3:4]
-    return H
-
-
 def _project_pinhole(pts, T_cam_lidar, camera, min_depth_m, rows):
     """:func:`_project` for a distortion-free pinhole camera: pixels from ``K [R | t]`` in
-    one matrix product, the image test on every point, the rest on the points that pass."""
+    one compiled pass over the cloud (in the cloud's float type: float32 sweeps stay
+    float32 up to the pixels, as the matrix product did)."""
     K = camera.K.astype(pts.dtype)
-    M = K @ T_cam_lidar[:3]
-    uz, vz, zc = _homogeneous_pixels(pts, M)
-    front = zc > min_depth_m
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        # Every point at once (no gather of the points in front first): the points behind the
-        # camera get meaningless u, never used.
-        inv_z = 1.0 / zc
-        u = uz * inv_z
-        cols = np.flatnonzero(front & (u >= 0) & (u < camera.width))
-        v = np.take(vz, cols) * np.take(inv_z, cols)
-        in_rows = (v >= 0) & (v < camera.height)
-        ok = cols[in_rows]
-        beyond_uv, beyond_index = np.zeros((0, 2)), np.zeros(0, np.int64)
-        if rows is not None:
-            beyond_uv, beyond_index = _beyond(uz, vz, zc, u, inv_z, front, camera, rows)
-    u_ok, v_ok = np.take(u, ok).astype(np.float64), v[in_rows].astype(np.float64)
-    # The camera-frame points of those in the image: K^-1 [u, v, 1] z.
-    z = np.take(zc, ok).astype(np.float64)
+    M = np.ascontiguousarray(K @ T_cam_lidar[:3])
+    v_lo, v_hi = (1.0, 0.0) if rows is None else (max(rows[0], 0.0), min(rows[1], camera.height))
     Kd = camera.K
-    yc = (v_ok - Kd[1, 2]) * z / Kd[1, 1]
-    xc = ((u_ok - Kd[0, 2]) * z - Kd[0, 1] * yc) / Kd[0, 0]
-    projection = Projection(
-        np.stack([u_ok, v_ok], axis=1), z, ok.astype(np.int64), np.stack([xc, yc, z], axis=1)
+    ok, uv, z, points_cam, beyond_index, beyond_uv = _pinhole_pass(
+        pts,
+        M,
+        pts.dtype.type(min_depth_m),
+        float(camera.width),
+        float(camera.height),
+        float(v_lo),
+        float(v_hi),
+        np.array([Kd[0, 0], Kd[0, 1], Kd[0, 2], Kd[1, 1], Kd[1, 2]]),
     )
+    projection = Projection(uv, z, ok, points_cam)
     return projection, beyond_uv, beyond_index
 
 
-def _beyond(uz, vz, zc, u, inv_z, front, camera, rows):
-    """The front points left or right of the image within ``rows``: (uv, index into the
-    cloud), u and v as ``(K @ p) / z`` (a division, not the product by 1/z).
-    ``uz, vz, zc, u, inv_z, front`` are per point of the cloud."""
-    v_lo, v_hi = max(rows[0], 0.0), min(rows[1], camera.height)
-    # A superset first (u and v by 1/z and by division differ by far less than a pixel) ...
-    v = vz * inv_z
-    near = np.flatnonzero(
-        front & ((u < 1.0) | (u >= camera.width - 1.0)) & (v >= v_lo - 1.0) & (v <= v_hi + 1.0)
+@njit
+def _pinhole_pass(pts, M, min_depth, width, height, v_lo, v_hi, k):
+    """One pass over the (N, >=3) cloud: ``M @ [p, 1]`` per point, its pixel ``(u z, v z) * (1
+    / z)``, the image test; for the points in front that fall left or right of the image
+    with ``v_lo <= v <= v_hi``, u and v by a division (empty when ``v_lo > v_hi``).
+
+    Returns (index (M,) int64, uv (M, 2), z (M,), camera-frame points (M, 3) as ``K^-1 [u,
+    v, 1] z``, beyond index (B,) int64, beyond uv (B, 2)), float64."""
+    n = pts.shape[0]
+    one = pts.dtype.type(1.0)
+    index = np.empty(n, np.int64)
+    o_uv = np.empty((n, 2), np.float64)
+    o_z = np.empty(n, np.float64)
+    o_pc = np.empty((n, 3), np.float64)
+    b_index = np.empty(n, np.int64)
+    b_uv = np.empty((n, 2), np.float64)
+    m, nb = 0, 0
+    for i in range(n):
+        x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
+        zc = x * M[2, 0] + y * M[2, 1] + z * M[2, 2] + M[2, 3]
+        if not zc > min_depth:
+            continue
+        uz = x * M[0, 0] + y * M[0, 1] + z * M[0, 2] + M[0, 3]
+        vz = x * M[1, 0] + y * M[1, 1] + z * M[1, 2] + M[1, 3]
+        inv_z = one / zc
+        u = uz * inv_z
+        v = vz * inv_z
+        if u >= 0 and u < width and v >= 0 and v < height:
+            ud, vd, zd = np.float64(u), np.float64(v), np.float64(zc)
+            yc = (vd - k[4]) * zd / k[3]
+            o_uv[m, 0], o_uv[m, 1], o_z[m] = ud, vd, zd
+            o_pc[m, 0] = ((ud - k[2]) * zd - k[1] * yc) / k[0]
+            o_pc[m, 1], o_pc[m, 2] = yc, zd
+            index[m] = i
+            m += 1
+        elif v_lo <= v_hi:
+            ub, vb = uz / zc, vz / zc
+            if (ub < 0 or ub >= width) and vb >= v_lo and vb <= v_hi:
+                b_uv[nb, 0], b_uv[nb, 1] = np.float64(ub), np.float64(vb)
+                b_index[nb] = i
+                nb += 1
+    return (
+        index[:m].copy(),
+        o_uv[:m].copy(),
+        o_z[:m].copy(),
+        o_pc[:m].copy(),
+        b_index[:nb].copy(),
+        b_uv[:nb].copy(),
     )
-    z_near = np.take(zc, near)
-    u_b = np.take(uz, near) / z_near
-    v_b = np.take(vz, near) / z_near
-    # ... then exactly the test on the divided u and v.
-    ok = ((u_b < 0) | (u_b >= camera.width)) & (v_b >= v_lo) & (v_b <= v_hi)
-    uv = np.stack([u_b[ok], v_b[ok]], axis=1).astype(np.float64)
-    return uv, near[ok].astype(np.int64)
 
 
 def camera_from_projection_matrix(P: np.ndarray, width: int, height: int):

@@ -41,6 +41,7 @@ from lidarcam.fusion.settings import FusionSettings
 from lidarcam.fusion.shape import ground_basis, heading_spread, object_box
 from lidarcam.fusion.uncertainty import ObjectDiagnostics, object_sigmas, sigma_reasons
 from lidarcam.geometry import as_points, check_transform, transform_points
+from lidarcam.jit import njit
 from lidarcam.limits import limits
 from lidarcam.projection import Projection, project_with_beyond
 
@@ -234,10 +235,7 @@ def fuse_boxes(
         w, h = box[2] - box[0], box[3] - box[1]
         x1, x2 = box[0] - margin * w, box[2] + margin * w
         y1, y2 = box[1] - margin * h, box[3] + margin * h
-        # the points with x1 <= u < x2, y1 <= v <= y2, in the order of u (ties: of index);
-        # one scan per box is much cheaper than sorting every point by u
-        idx = np.flatnonzero((u_all >= x1) & (u_all < x2) & (v_all >= y1) & (v_all <= y2))
-        return idx[np.argsort(np.take(u_all, idx), kind="stable")]
+        return _in_box_by_u(u_all, v_all, x1, y1, x2, y2)
 
     def inside(idx, box, shrink):
         w, h = box[2] - box[0], box[3] - box[1]
@@ -274,7 +272,7 @@ def fuse_boxes(
                 settings.voxel_max_m,
             )
         frusta = [
-            box_frustum(idx, b, P, uv, labels, inside, settings)
+            box_frustum(idx, b, P, uv, labels, settings)
             for idx, (b, _, _) in zip(cand, parsed, strict=True)
         ]
         selections = assign_clusters(frusta, parsed, fy, settings, P.shape[0])
@@ -374,6 +372,20 @@ def fuse_boxes(
             )
         )
     return FusionResult(objects, proj, ground, plane)
+
+
+@njit
+def _in_box_by_u(u, v, x1, y1, x2, y2):
+    """The indices of the pixels with ``x1 <= u < x2``, ``y1 <= v <= y2``, in the order of u
+    (ties: of index): one scan per box is much cheaper than sorting every point by u."""
+    idx = np.empty(u.size, np.int64)
+    m = 0
+    for i in range(u.size):
+        if u[i] >= x1 and u[i] < x2 and v[i] >= y1 and v[i] <= y2:
+            idx[m] = i
+            m += 1
+    idx = idx[:m]
+    return idx[np.argsort(u[idx], kind="mergesort")]
 
 
 def _past_border(cloud, uv, index, T_ref_lidar, plane, settings):

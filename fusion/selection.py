@@ -16,9 +16,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lidarcam.fusion.arrays import row_norms, take_rows
 from lidarcam.fusion.priors import class_prior, max_extent_m
 from lidarcam.fusion.settings import FusionSettings
+from lidarcam.jit import njit
 
 
 class Selection(NamedTuple):
@@ -44,7 +44,7 @@ class Selection(NamedTuple):
 
 
 EMPTY = Selection(np.zeros(0, np.int64))
-Frustum = tuple  # (idx, in_box, pts, ranges, labels, uv, by_label, stats): see box_frustum
+Frustum = tuple  # (idx, in_box, pts, ranges, labels, uv, by_label, stats, extent): box_frustum
 
 
 def box_frustum(
@@ -53,7 +53,6 @@ def box_frustum(
     P: np.ndarray,
     uv: np.ndarray,
     labels: np.ndarray,
-    inside,
     settings: FusionSettings,
 ) -> Frustum | None:
     """The points of one box's enlarged frustum with their cluster labels.
@@ -64,26 +63,73 @@ def box_frustum(
         P: (N, 3) float64 non-ground points, reference frame, metres.
         uv: (N, 2) float64 their pixels.
         labels: (N,) int64 cluster labels (-1 outside every frustum).
-        inside: ``inside(idx, box, shrink) -> (K,) bool``, the points in the (shrunk) box.
-        settings: for ``shrink``.
+        settings: for ``shrink`` (the box shrunk by this fraction per side is "in the box").
     Returns:
-        ``(idx, in_box, pts, ranges, labels, uv, by_label, stats)`` of the K points, or None
-        when none of them lies in the box itself; ``by_label`` are the positions of the points
-        in the box ordered by cluster label (then position), ``stats`` the (K, 4) x, z, u, v
-        per point that :func:`choose_cluster` takes per cluster (the frustum is scored again
-        each time a nearer box takes points from it: what does not depend on the free points
-        is computed once, here).
+        ``(idx, in_box, pts, ranges, labels, uv, by_label, stats, extent)`` of the K points,
+        or None when none of them lies in the box itself; ``by_label`` are the positions of
+        the points in the box ordered by cluster label (then position), ``stats`` the (K, 4)
+        x, z, u, v per point that :func:`choose_cluster` takes per cluster (the frustum is
+        scored again each time a nearer box takes points from it: what does not depend on
+        the free points is computed once, here), ``extent`` the (u_min, v_min, u_max,
+        v_max) of its pixels.
     """
-    in_box = inside(idx, box, settings.shrink)
-    if not in_box.any():
+    w, h = box[2] - box[0], box[3] - box[1]
+    shrink = settings.shrink
+    bounds = np.array(
+        [box[0] + shrink * w, box[1] + shrink * h, box[2] - shrink * w, box[3] - shrink * h]
+    )
+    frustum = _frustum_arrays(idx, P, uv, labels, bounds)
+    if frustum[-1].size == 0:  # by_label: no point in the box
         return None
-    pts = take_rows(P, idx)
-    lab = np.take(labels, idx)
-    fuv = take_rows(uv, idx)
-    in_pos = np.flatnonzero(in_box)
-    by_label = in_pos[np.argsort(np.take(lab, in_pos), kind="stable")]
-    stats = np.stack([pts[:, 0], pts[:, 2], fuv[:, 0], fuv[:, 1]], axis=1)
-    return idx, in_box, pts, row_norms(pts), lab, fuv, by_label, stats
+    in_box, pts, ranges, lab, fuv, stats, extent, by_label = frustum
+    return idx, in_box, pts, ranges, lab, fuv, by_label, stats, extent
+
+
+@njit
+def _frustum_arrays(idx, P, uv, labels, bounds):
+    """The per-point arrays of :func:`box_frustum` in one pass: (in_box, pts, ranges,
+    labels, uv, stats, extent, by_label); ``bounds`` (4,) the (shrunk) box's u_lo, v_lo,
+    u_hi, v_hi (inclusive)."""
+    k = idx.size
+    in_box = np.empty(k, np.bool_)
+    pts = np.empty((k, 3))
+    ranges = np.empty(k)
+    lab = np.empty(k, np.int64)
+    fuv = np.empty((k, 2))
+    stats = np.empty((k, 4))
+    extent = np.array([np.inf, np.inf, -np.inf, -np.inf])
+    n_in = 0
+    for j in range(k):
+        i = idx[j]
+        x, y, z = P[i, 0], P[i, 1], P[i, 2]
+        u, v = uv[i, 0], uv[i, 1]
+        pts[j, 0], pts[j, 1], pts[j, 2] = x, y, z
+        ranges[j] = np.sqrt(x * x + y * y + z * z)
+        lab[j] = labels[i]
+        fuv[j, 0], fuv[j, 1] = u, v
+        stats[j, 0], stats[j, 1], stats[j, 2], stats[j, 3] = x, z, u, v
+        extent[0], extent[1] = min(extent[0], u), min(extent[1], v)
+        extent[2], extent[3] = max(extent[2], u), max(extent[3], v)
+        inside = u >= bounds[0] and u <= bounds[2] and v >= bounds[1] and v <= bounds[3]
+        in_box[j] = inside
+        n_in += inside
+    by_label = np.empty(n_in, np.int64)
+    if n_in == 0:
+        return in_box, pts, ranges, lab, fuv, stats, extent, by_label
+    low, high = lab.min(), lab.max()
+    # a counting sort of the positions in the box by label: stable, linear
+    start = np.zeros(high - low + 2, np.int64)
+    for j in range(k):
+        if in_box[j]:
+            start[lab[j] - low + 1] += 1
+    for c in range(1, start.size):
+        start[c] += start[c - 1]
+    for j in range(k):
+        if in_box[j]:
+            c = lab[j] - low
+            by_label[start[c]] = j
+            start[c] += 1
+    return in_box, pts, ranges, lab, fuv, stats, extent, by_label
 
 
 def assign_clusters(
@@ -165,8 +211,7 @@ def _uv_extent(frustum: Frustum | None) -> tuple[float, float, float, float]:
     """(u_min, v_min, u_max, v_max) pixels of a frustum's points; NaN when there is none."""
     if frustum is None:
         return (np.nan,) * 4
-    uv = frustum[5]
-    return (*uv.min(axis=0), *uv.max(axis=0))
+    return tuple(frustum[8].tolist())
 
 
 def strict_depth_weight(selection: Selection, settings: FusionSettings) -> float:
@@ -178,26 +223,74 @@ def strict_depth_weight(selection: Selection, settings: FusionSettings) -> float
 
 def range_split(ranges: np.ndarray, gap_m: float) -> np.ndarray:
     """Labels splitting 1-D ranges at gaps larger than ``gap_m`` (or 3 % of the range)."""
+    return _range_split(np.ascontiguousarray(ranges, dtype=np.float64), float(gap_m))
+
+
+@njit
+def _range_split(ranges, gap_m):
     order = np.argsort(ranges)
-    r = ranges[order]
-    cuts = (r[1:] - r[:-1]) > np.maximum(gap_m, 0.03 * r[1:])
-    in_order = np.zeros(r.size, dtype=np.int64)
-    np.cumsum(cuts, out=in_order[1:])
-    labels = np.empty(r.size, dtype=np.int64)
-    labels[order] = in_order
+    labels = np.empty(ranges.size, np.int64)
+    current = 0
+    for j in range(ranges.size):
+        if j > 0:
+            r, previous = ranges[order[j]], ranges[order[j - 1]]
+            if r - previous > max(gap_m, 0.03 * r):
+                current += 1
+        labels[order[j]] = current
     return labels
 
 
-def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(starts, lengths) of the runs of equal values in a non-empty 1-D array."""
-    change = np.empty(values.size, dtype=bool)
-    change[0] = True
-    np.not_equal(values[1:], values[:-1], out=change[1:])
-    starts = np.flatnonzero(change)
-    lengths = np.empty_like(starts)
-    lengths[:-1] = starts[1:] - starts[:-1]
-    lengths[-1] = values.size - starts[-1]
-    return starts, lengths
+@njit
+def _range_parts(members, ranges, free, labels, stats, gap_m, box_w, box_h):
+    """The pieces of one too-large cluster split along the range (:func:`range_split`),
+    those of at least 3 points, as candidates: (positions (M,) of all pieces, offsets (P+1,)
+    into them, (P, 5) per piece: points, points of its cluster within its range span in the
+    whole frustum (at least its own), mean z, ground extent (x span + z span), box fill).
+    ``members`` are positions in the frustum, ``stats`` its (K, 4) x, z, u, v; nothing
+    when the cluster is one piece along the range."""
+    sub = _range_split(ranges[members], gap_m)
+    n_sub = sub.max() + 1 if sub.size else 0
+    parts = np.empty(members.size, np.int64)
+    offsets = np.zeros(n_sub + 1, np.int64)
+    out = np.empty((n_sub, 5))
+    if n_sub <= 1:
+        return parts[:0], offsets[:1], out[:0]
+    label = labels[members[0]]
+    m, n_parts = 0, 0
+    for s_label in range(n_sub):
+        start = m
+        r_lo, r_hi = np.inf, -np.inf
+        z_sum = 0.0
+        lo = np.full(4, np.inf)
+        hi = np.full(4, -np.inf)
+        for j in range(members.size):
+            if sub[j] == s_label:
+                p = members[j]
+                parts[m] = p
+                m += 1
+                r_lo, r_hi = min(r_lo, ranges[p]), max(r_hi, ranges[p])
+                z_sum += stats[p, 1]
+                for c in range(4):
+                    lo[c], hi[c] = min(lo[c], stats[p, c]), max(hi[c], stats[p, c])
+        size = m - start
+        if size < 3:
+            m = start
+            continue
+        n_frustum = 0
+        for q in range(ranges.size):
+            if free[q] and labels[q] == label and ranges[q] >= r_lo and ranges[q] <= r_hi:
+                n_frustum += 1
+        fill = min(max((hi[2] - lo[2]) / box_w, 0.05), 1.0) * min(
+            max((hi[3] - lo[3]) / box_h, 0.05), 1.0
+        )
+        out[n_parts, 0] = size
+        out[n_parts, 1] = max(n_frustum, size)
+        out[n_parts, 2] = z_sum / size
+        out[n_parts, 3] = hi[0] - lo[0] + hi[1] - lo[1]
+        out[n_parts, 4] = fill
+        n_parts += 1
+        offsets[n_parts] = m
+    return parts[:m], offsets[: n_parts + 1], out[:n_parts]
 
 
 def choose_cluster(
@@ -217,40 +310,29 @@ def choose_cluster(
     empty = EMPTY
     if frustum is None:
         return empty
-    idx, in_box, pts, ranges, labels, uv_box, by_label, stats = frustum
-    free = ~owned[idx]
-    # The free points in the box grouped by cluster (the frustum's order by label, filtered),
-    # then per-cluster statistics by reduceat.
-    members_all = by_label[np.take(free, by_label)]  # positions in the frustum
+    idx, _, _, ranges, labels, _, by_label, stats, _ = frustum
+    # The free points in the box grouped by cluster, the largest groups' statistics.
+    free, members_all, starts, counts, total, lo, hi, z_mean = _cluster_groups(
+        idx, owned, by_label, labels, stats, 6
+    )
     if members_all.size == 0:
         return empty
-    n_all = np.bincount(labels[free])
-    sorted_lab = np.take(labels, members_all)
-    starts, counts = _runs(sorted_lab)
-    top = np.argsort(-counts, kind="stable")[:6]
-    g = take_rows(stats, members_all)
-    lo = np.minimum.reduceat(g, starts, axis=0)[top]
-    hi = np.maximum.reduceat(g, starts, axis=0)[top]
-    z_mean = (np.add.reduceat(g[:, 1], starts) / counts)[top]
     extent = (hi[:, 0] - lo[:, 0]) + (hi[:, 1] - lo[:, 1])
     prior = class_prior(label)
     box_w, box_h = box[2] - box[0], box[3] - box[1]
     z_expected = float(fy * prior.height_m / max(box_h, 1.0))
     max_extent = max_extent_m(prior)
-    n_c = counts[top].astype(np.float64)
-    total = n_all[sorted_lab[starts[top]]].astype(np.float64)
     # np.clip as minimum(maximum()): the same values, without clip's overhead on 6 numbers
     fill = np.minimum(np.maximum((hi[:, 2] - lo[:, 2]) / box_w, 0.05), 1.0) * np.minimum(
         np.maximum((hi[:, 3] - lo[:, 3]) / box_h, 0.05), 1.0
     )
     # Python floats from here: scalar arithmetic on numpy scalars costs several times more
     # (the same IEEE operations, so the same values).
-    bounds = [(int(starts[t]), int(starts[t] + counts[t])) for t in top.tolist()]
     candidates = [
-        (members_all[a:b], n, tot, z, ext, f)
-        for (a, b), n, tot, z, ext, f in zip(
-            bounds,
-            n_c.tolist(),
+        (members_all[a : a + n], float(n), tot, z, ext, f)
+        for a, n, tot, z, ext, f in zip(
+            starts.tolist(),
+            counts.tolist(),
             total.tolist(),
             z_mean.tolist(),
             extent.tolist(),
@@ -260,31 +342,11 @@ def choose_cluster(
     ]
     for i in [i for i, c in enumerate(candidates) if c[4] > max_extent and c[1] > 1]:
         # Too large for the class: several objects joined; split along the range.
-        members = candidates[i][0]
-        sub = range_split(ranges[members], 0.5)
-        if sub.max() == 0:
-            continue  # one piece along the range: nothing to split
-        # The cluster's points in the whole frustum, to count what spills out of the box.
-        spill = ranges[np.flatnonzero(free & (labels == labels[members[0]]))]
-        for s_label in range(int(sub.max()) + 1):
-            part = members[sub == s_label]
-            if part.size >= 3:
-                r_part = ranges[part]
-                n_frustum = np.count_nonzero((spill >= r_part.min()) & (spill <= r_part.max()))
-                pp, pu = take_rows(pts, part), take_rows(uv_box, part)
-                f = min(max(np.ptp(pu[:, 0]) / box_w, 0.05), 1.0) * min(
-                    max(np.ptp(pu[:, 1]) / box_h, 0.05), 1.0
-                )
-                candidates.append(
-                    (
-                        part,
-                        float(part.size),
-                        float(max(n_frustum, part.size)),
-                        float(pp[:, 2].mean()),
-                        ground_extent(pp),
-                        f,
-                    )
-                )
+        parts, offsets, part_stats = _range_parts(
+            candidates[i][0], ranges, free, labels, stats, 0.5, box_w, box_h
+        )
+        for j, (n, tot, z, ext, f) in enumerate(part_stats.tolist()):
+            candidates.append((parts[offsets[j] : offsets[j + 1]], n, tot, z, ext, f))
     best, best_score, best_w, best_log = None, -1.0, 1.0, 0.0
     scored = []
     for members, n, tot, z_c, ext, f in candidates:
@@ -318,7 +380,75 @@ def choose_cluster(
     return Selection(idx[best[r <= gate]], best_w, float(best_score), best_log, ru_score, ru_range)
 
 
-def ground_extent(points: np.ndarray) -> float:
-    """Ground-plane extent proxy of (N, 3) reference-frame points: x span + z span."""
-    x, z = points[:, 0], points[:, 2]
-    return float(x.max() - x.min() + z.max() - z.min())
+@njit
+def _cluster_groups(idx, owned, by_label, labels, stats, n_top):
+    """The free points of a frustum in its box, grouped by cluster label, and the
+    ``n_top`` largest groups (ties: lower label first) with their statistics.
+
+    ``idx`` (K,) the frustum's points (into ``owned``, (N,) bool), ``by_label`` the positions
+    of its points in the box ordered by label, ``labels`` (K,), ``stats`` (K, 4) x, z, u, v.
+    Returns (free (K,) bool, members (M,) positions of the free points in the box ordered by
+    label, then per top group: start in members, count, the count of the group's label
+    among all free points of the frustum, min (T, 4) and max (T, 4) of stats, mean z)."""
+    k = idx.size
+    free = np.empty(k, np.bool_)
+    top_label = -1
+    for j in range(k):
+        free[j] = not owned[idx[j]]
+        if labels[j] > top_label:
+            top_label = labels[j]
+    n_label = np.zeros(top_label + 1, np.int64)
+    for j in range(k):
+        if free[j]:
+            n_label[labels[j]] += 1
+    members = np.empty(by_label.size, np.int64)
+    m = 0
+    for p in by_label:
+        if free[p]:
+            members[m] = p
+            m += 1
+    members = members[:m]
+    # runs of equal labels
+    run_start = np.empty(m, np.int64)
+    run_count = np.empty(m, np.int64)
+    n_runs = 0
+    for j in range(m):
+        if j == 0 or labels[members[j]] != labels[members[j - 1]]:
+            run_start[n_runs] = j
+            run_count[n_runs] = 0
+            n_runs += 1
+        run_count[n_runs - 1] += 1
+    # the largest runs, in decreasing count (a stable order: the earlier run first on ties)
+    n_out = min(n_top, n_runs)
+    taken = np.zeros(n_runs, np.bool_)
+    order = np.empty(n_out, np.int64)
+    for t in range(n_out):
+        best = -1
+        for r in range(n_runs):
+            if not taken[r] and (best < 0 or run_count[r] > run_count[best]):
+                best = r
+        taken[best] = True
+        order[t] = best
+    starts = np.empty(n_out, np.int64)
+    counts = np.empty(n_out, np.int64)
+    total = np.empty(n_out, np.float64)
+    lo = np.empty((n_out, 4))
+    hi = np.empty((n_out, 4))
+    z_mean = np.empty(n_out)
+    for t in range(n_out):
+        r = order[t]
+        a, n = run_start[r], run_count[r]
+        starts[t], counts[t] = a, n
+        total[t] = n_label[labels[members[a]]]
+        z_sum = 0.0
+        for c in range(4):
+            lo[t, c] = stats[members[a], c]
+            hi[t, c] = stats[members[a], c]
+        for j in range(a, a + n):
+            p = members[j]
+            for c in range(4):
+                lo[t, c] = min(lo[t, c], stats[p, c])
+                hi[t, c] = max(hi[t, c], stats[p, c])
+            z_sum += stats[p, 1]
+        z_mean[t] = z_sum / n
+    return free, members, starts, counts, total, lo, hi, z_mean

@@ -19,14 +19,6 @@ FY = 700.0
 SETTINGS = FusionSettings()
 
 
-def inside(uv):
-    def test(idx, box, shrink):
-        u, v = uv[idx, 0], uv[idx, 1]
-        return (u >= box[0]) & (u <= box[2]) & (v >= box[1]) & (v <= box[3])
-
-    return test
-
-
 def scene(rng):
     """A car (cluster 0, 10 m) filling a box whose height says 10 m, and a pole (cluster 1,
     5 m) in front of it: camera-like frame, z forward, metres; pixels by a pinhole fy=700."""
@@ -59,7 +51,7 @@ def test_strict_depth_weight():
 def test_the_car_not_the_pole_explains_the_box(rng):
     P, uv, labels, box = scene(rng)
     idx = np.arange(len(P))
-    frustum = box_frustum(idx, box, P, uv, labels, inside(uv), SETTINGS)
+    frustum = box_frustum(idx, box, P, uv, labels, SETTINGS)
     chosen, weight, score, log_ratio, runner_up, runner_up_range, note = choose_cluster(
         frustum, box, "Car", FY, SETTINGS, np.zeros(len(P), bool)
     )
@@ -72,7 +64,7 @@ def test_the_car_not_the_pole_explains_the_box(rng):
     rest = choose_cluster(frustum, box, "Car", FY, SETTINGS, owned)[0]
     assert set(rest.tolist()) <= set(range(200, 208))
     far_box = (0.0, 0.0, 10.0, 10.0)
-    assert box_frustum(idx, far_box, P, uv, labels, inside(uv), SETTINGS) is None
+    assert box_frustum(idx, far_box, P, uv, labels, SETTINGS) is None
     assert choose_cluster(None, far_box, "Car", FY, SETTINGS, owned)[0].size == 0
 
 
@@ -81,7 +73,7 @@ def test_a_second_box_on_the_same_object_shares_its_points_flagged(rng):
     its size rules out; it then shares the car's points, with a note for the report."""
     P, uv, labels, box = scene(rng)
     idx = np.arange(len(P))
-    frusta = [box_frustum(idx, box, P, uv, labels, inside(uv), SETTINGS)] * 2
+    frusta = [box_frustum(idx, box, P, uv, labels, SETTINGS)] * 2
     parsed = [(box, "Car", 1.0), (box, "Car", 1.0)]
     first, second = assign_clusters(frusta, parsed, FY, SETTINGS, len(P))
     assert first.note is None and set(first.index.tolist()) <= set(range(200))

@@ -263,9 +263,12 @@ def fuse_boxes(
             for idx in cand:
                 in_any[idx] = True
             union = np.flatnonzero(in_any)
-            P[union] = transform_points(T_ref_lidar, take_rows(fov_lidar, keep[union]))
+            _, P_union, centred = _reference_points(
+                fov_lidar, keep[union], T_ref_lidar, T_ref_cam[:3, 3], _NO_PLANE, 0.0
+            )
+            P[union] = P_union
             labels[union] = range_adaptive_clusters(
-                take_rows(P, union) - T_ref_cam[:3, 3],
+                centred,
                 settings.voxel_m,
                 10.0,
                 settings.voxel_min_m,
@@ -304,11 +307,11 @@ def fuse_boxes(
             if cut:  # the object goes on past the image border, and the LiDAR sees it there
                 if past is None:
                     past = _past_border(
-                        cloud, beyond_uv, beyond_index, T_ref_lidar, plane, settings
+                        cloud, beyond_uv, beyond_index, T_ref_lidar, T_ref_cam, plane, settings
                     )
                 more = extend_past_border(
                     pts_obj - T_ref_cam[:3, 3],
-                    past[0] - T_ref_cam[:3, 3],
+                    past[3],
                     past[1],
                     box,
                     camera,
@@ -388,12 +391,46 @@ def _in_box_by_u(u, v, x1, y1, x2, y2):
     return idx[np.argsort(u[idx], kind="mergesort")]
 
 
-def _past_border(cloud, uv, index, T_ref_lidar, plane, settings):
-    """(P (M, 3) reference frame, uv (M, 2), cloud index (M,)) of the non-ground points among
-    the points past the image border (pixels ``uv``, ``index`` into the (N, >=3) ``cloud``)."""
-    lidar = take_rows(cloud, index)[:, :3]
-    off = ~ground_mask(lidar, plane, settings.ground.clearance_m)
-    return transform_points(T_ref_lidar, lidar[off]), uv[off], index[off]
+def _past_border(cloud, uv, index, T_ref_lidar, T_ref_cam, plane, settings):
+    """(P (M, 3) reference frame, uv (M, 2), cloud index (M,), P - the camera's position) of
+    the non-ground points among the points past the image border (pixels ``uv``, ``index``
+    into the (N, >=3) ``cloud``)."""
+    off, P, centred = _reference_points(
+        cloud,
+        index,
+        T_ref_lidar,
+        T_ref_cam[:3, 3],
+        _NO_PLANE if plane is None else plane,
+        settings.ground.clearance_m,
+    )
+    return P, take_rows(uv, off), index[off], centred
+
+
+_NO_PLANE = np.array([0.0, 0.0, 0.0, np.inf])  # every point infinitely above it: no ground
+
+
+@njit
+def _reference_points(cloud, rows, T, origin, plane, clearance):
+    """The rows of the (N, >=3) LiDAR ``cloud`` that are not ground (``plane`` [a, b, c, e]:
+    ``a x + b y + c z + e < clearance`` is ground, as :func:`ground_mask`), moved to the
+    reference frame by ``T`` (float64, as ``transform_points``): (positions in ``rows`` (M,),
+    P (M, 3), P - ``origin`` (M, 3))."""
+    k = rows.size
+    kept = np.empty(k, np.int64)
+    P = np.empty((k, 3))
+    centred = np.empty((k, 3))
+    m = 0
+    for j in range(k):
+        i = rows[j]
+        x, y, z = np.float64(cloud[i, 0]), np.float64(cloud[i, 1]), np.float64(cloud[i, 2])
+        if x * plane[0] + y * plane[1] + z * plane[2] + plane[3] < clearance:
+            continue
+        kept[m] = j
+        for c in range(3):
+            P[m, c] = x * T[c, 0] + y * T[c, 1] + z * T[c, 2] + T[c, 3]
+            centred[m, c] = P[m, c] - origin[c]
+        m += 1
+    return kept[:m], P[:m], centred[:m]
 
 
 _OFF_IMAGE = (-10.0, -10.0, -9.0, -9.0)  # stands in for a bad box: no point can fall in it
@@ -466,27 +503,33 @@ def _median_depth(P: np.ndarray, sel: np.ndarray) -> float:
     return median(np.take(P[:, 2], sel)) if sel.size else np.inf
 
 
-_GRID16 = np.linspace(0.0, 1.0, 16)
-
-
 def _overlap_by_nearer(k: int, boxes: np.ndarray, rank: np.ndarray) -> float:
-    """Share of box k's area covered by the union of boxes settled as nearer (16x16 raster).
+    """Share of box k's area covered by the union of boxes settled as nearer (16x16 raster
+    of its area: 16 points per axis from edge to edge). ``boxes`` (B, 4) are every box's
+    (x1, y1, x2, y2), ``rank`` their order nearest first."""
+    return _raster_covered(k, boxes, rank)
 
-    ``boxes`` (B, 4) are every box's (x1, y1, x2, y2); only the nearer boxes that touch box k
-    can cover a raster point, so only those are rasterised (linear in B per box)."""
-    x1, y1, x2, y2 = boxes[k]
-    nearer = boxes[
-        (rank < rank[k])
-        & (boxes[:, 0] <= x2)
-        & (boxes[:, 2] >= x1)
-        & (boxes[:, 1] <= y2)
-        & (boxes[:, 3] >= y1)
-    ]
-    if nearer.size == 0:
+
+@njit
+def _raster_covered(k, boxes, rank):
+    x1, y1, x2, y2 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+    near = np.zeros(boxes.shape[0], np.bool_)
+    any_near = False
+    for j in range(boxes.shape[0]):
+        b = boxes[j]
+        if rank[j] < rank[k] and b[0] <= x2 and b[2] >= x1 and b[1] <= y2 and b[3] >= y1:
+            near[j] = True
+            any_near = True
+    if not any_near:
         return 0.0
-    gx = x1 + (x2 - x1) * _GRID16
-    gy = y1 + (y2 - y1) * _GRID16
-    in_x = (gx[None, :] >= nearer[:, :1]) & (gx[None, :] <= nearer[:, 2:3])  # (B, 16)
-    in_y = (gy[None, :] >= nearer[:, 1:2]) & (gy[None, :] <= nearer[:, 3:4])
-    covered = (in_y[:, :, None] & in_x[:, None, :]).any(axis=0)
-    return float(covered.mean())
+    covered = 0
+    for a in range(16):
+        gy = y1 + (y2 - y1) * (a / 15.0)
+        for c in range(16):
+            gx = x1 + (x2 - x1) * (c / 15.0)
+            for j in range(boxes.shape[0]):
+                b = boxes[j]
+                if near[j] and gx >= b[0] and gx <= b[2] and gy >= b[1] and gy <= b[3]:
+                    covered += 1
+                    break
+    return covered / 256.0

@@ -258,7 +258,9 @@ def test_more_boxes_than_the_limit_is_one_clear_error(rng, monkeypatch):
 def test_overlap_by_nearer_only_rasterises_touching_boxes_same_share(rng):
     """The share covered by nearer boxes is the same as rasterising every nearer box
     (boxes that do not touch box k, even by an edge, cover none of its raster points)."""
-    from lidarcam.fusion.associate import _GRID16, _overlap_by_nearer
+    from lidarcam.fusion.associate import _overlap_by_nearer
+
+    grid = np.linspace(0.0, 1.0, 16)
 
     xy = rng.uniform(0, 300, (400, 2)).round()  # whole pixels: many shared edges
     wh = rng.uniform(1, 60, (400, 2)).round()
@@ -268,7 +270,7 @@ def test_overlap_by_nearer_only_rasterises_touching_boxes_same_share(rng):
     for k in range(len(boxes)):
         nearer = boxes[rank < rank[k]]
         x1, y1, x2, y2 = boxes[k]
-        gx, gy = x1 + (x2 - x1) * _GRID16, y1 + (y2 - y1) * _GRID16
+        gx, gy = x1 + (x2 - x1) * grid, y1 + (y2 - y1) * grid
         in_x = (gx[None, :] >= nearer[:, :1]) & (gx[None, :] <= nearer[:, 2:3])
         in_y = (gy[None, :] >= nearer[:, 1:2]) & (gy[None, :] <= nearer[:, 3:4])
         covered = (in_y[:, :, None] & in_x[:, None, :]).any(axis=0)

@@ -235,7 +235,11 @@ def fuse_boxes(
         w, h = box[2] - box[0], box[3] - box[1]
         x1, x2 = box[0] - margin * w, box[2] + margin * w
         y1, y2 = box[1] - margin * h, box[3] + margin * h
-        return _in_box_by_u(u_all, v_all, x1, y1, x2, y2)
+        # the points with x1 <= u < x2, y1 <= v <= y2, in the order of u (ties: of index);
+        # one scan per box is much cheaper than sorting every point by u
+        idx = _in_box(u_all, v_all, x1, y1, x2, y2)
+        u = np.take(u_all, idx)
+        return _ties_by_index(idx, u, np.argsort(u))  # numpy's quicksort: SIMD, not stable
 
     def inside(idx, box, shrink):
         w, h = box[2] - box[0], box[3] - box[1]
@@ -378,17 +382,34 @@ def fuse_boxes(
 
 
 @njit
-def _in_box_by_u(u, v, x1, y1, x2, y2):
-    """The indices of the pixels with ``x1 <= u < x2``, ``y1 <= v <= y2``, in the order of u
-    (ties: of index): one scan per box is much cheaper than sorting every point by u."""
+def _in_box(u, v, x1, y1, x2, y2):
+    """The indices of the pixels with ``x1 <= u < x2``, ``y1 <= v <= y2``, in order."""
     idx = np.empty(u.size, np.int64)
     m = 0
     for i in range(u.size):
         if u[i] >= x1 and u[i] < x2 and v[i] >= y1 and v[i] <= y2:
             idx[m] = i
             m += 1
-    idx = idx[:m]
-    return idx[np.argsort(u[idx], kind="mergesort")]
+    return idx[:m]
+
+
+@njit
+def _ties_by_index(idx, values, order):
+    """``idx[order]`` where ``order`` sorts ``values`` (any sort), with each run of equal
+    values put in the order of ``idx`` (increasing): the stable sort's result."""
+    out = idx[order]
+    start = 0
+    for j in range(1, out.size + 1):
+        if j == out.size or values[order[j]] != values[order[start]]:
+            for a in range(start + 1, j):  # insertion sort of the (short) run
+                x = out[a]
+                b = a - 1
+                while b >= start and out[b] > x:
+                    out[b + 1] = out[b]
+                    b -= 1
+                out[b + 1] = x
+            start = j
+    return out
 
 
 def _past_border(cloud, uv, index, T_ref_lidar, T_ref_cam, plane, settings):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidarcam.fusion.arrays import percentile_linear, take_rows
-from lidarcam.geometry import dot3
+from lidarcam.jit import njit
 from lidarcam.plane import fit_ground_ransac
 
 MIN_POINTS = 50  # fewer points: no ground fit
@@ -63,7 +63,7 @@ def fit_ground_plane(
     up /= np.linalg.norm(up)
     if points.shape[0] < MIN_POINTS:
         return None
-    height = dot3(points, up)
+    height = _heights(points, up, 0.0)
     # Candidates: the lower part of the cloud (the ground is below most objects).
     low = np.flatnonzero(height <= percentile_linear(height, CANDIDATE_PERCENTILE))
     rng = _seeded(seed)
@@ -113,4 +113,16 @@ def ground_mask(points: np.ndarray, plane: np.ndarray | None, clearance_m: float
     """
     if plane is None:
         return np.zeros(points.shape[0], dtype=bool)
-    return dot3(points, plane[:3]) + plane[3] < clearance_m
+    return _heights(points, plane[:3], float(plane[3])) < clearance_m
+
+
+@njit
+def _heights(points, normal, offset):
+    """(N,) ``points[:, :3] @ normal + offset`` in float64, as ``dot3(points, normal) +
+    offset`` (the same operations in the same order: the same values), in one pass."""
+    out = np.empty(points.shape[0])
+    n0, n1, n2 = normal[0], normal[1], normal[2]
+    for i in range(points.shape[0]):
+        x, y, z = np.float64(points[i, 0]), np.float64(points[i, 1]), np.float64(points[i, 2])
+        out[i] = x * n0 + y * n1 + z * n2 + offset
+    return out

@@ -311,73 +311,102 @@ def choose_cluster(
     if frustum is None:
         return empty
     idx, _, _, ranges, labels, _, by_label, stats, _ = frustum
-    # The free points in the box grouped by cluster, the largest groups' statistics.
-    free, members_all, starts, counts, total, lo, hi, z_mean = _cluster_groups(
+    prior = class_prior(label)
+    box_h = box[3] - box[1]
+    chosen, weight, score, log_ratio, ru_score, ru_range = _choose(
+        idx,
+        owned,
+        by_label,
+        labels,
+        stats,
+        ranges,
+        float(box[2] - box[0]),
+        float(box_h),
+        float(fy * prior.height_m / max(box_h, 1.0)),
+        float(max_extent_m(prior)),
+        float(settings.depth_sigma),
+        float(settings.near_quantile),
+    )
+    if chosen.size == 0:
+        return empty
+    return Selection(chosen, weight, score, log_ratio, ru_score, ru_range)
+
+
+@njit
+def _choose(
+    idx, owned, by_label, labels, stats, ranges, box_w, box_h, z_expected, max_extent,
+    depth_sigma, near_quantile,
+):  # fmt: skip
+    """:func:`choose_cluster` on a frustum's arrays: (the chosen points (indices into P; empty
+    when no point of the box is free), depth weight, score, log depth ratio, runner-up score,
+    runner-up near range).
+
+    The candidates are the six largest groups of free points in the box by cluster, and the
+    pieces along the range of those too large for the class (``max_extent``)."""
+    free, members, starts, counts, total, lo, hi, z_mean = _cluster_groups(
         idx, owned, by_label, labels, stats, 6
     )
-    if members_all.size == 0:
-        return empty
-    extent = (hi[:, 0] - lo[:, 0]) + (hi[:, 1] - lo[:, 1])
-    prior = class_prior(label)
-    box_w, box_h = box[2] - box[0], box[3] - box[1]
-    z_expected = float(fy * prior.height_m / max(box_h, 1.0))
-    max_extent = max_extent_m(prior)
-    # np.clip as minimum(maximum()): the same values, without clip's overhead on 6 numbers
-    fill = np.minimum(np.maximum((hi[:, 2] - lo[:, 2]) / box_w, 0.05), 1.0) * np.minimum(
-        np.maximum((hi[:, 3] - lo[:, 3]) / box_h, 0.05), 1.0
-    )
-    # Python floats from here: scalar arithmetic on numpy scalars costs several times more
-    # (the same IEEE operations, so the same values).
-    candidates = [
-        (members_all[a : a + n], float(n), tot, z, ext, f)
-        for a, n, tot, z, ext, f in zip(
-            starts.tolist(),
-            counts.tolist(),
-            total.tolist(),
-            z_mean.tolist(),
-            extent.tolist(),
-            fill.tolist(),
-            strict=True,
+    if members.size == 0:
+        return members, 1.0, 0.0, 0.0, 0.0, np.nan
+    n_top = starts.size
+    # every candidate: positions in the frustum (concatenated), (n, total, z, extent, fill)
+    cand_pos = [members[starts[t] : starts[t] + counts[t]] for t in range(n_top)]
+    cand = np.empty((n_top, 5))
+    for t in range(n_top):
+        cand[t, 0], cand[t, 1], cand[t, 2] = counts[t], total[t], z_mean[t]
+        cand[t, 3] = (hi[t, 0] - lo[t, 0]) + (hi[t, 1] - lo[t, 1])
+        cand[t, 4] = min(max((hi[t, 2] - lo[t, 2]) / box_w, 0.05), 1.0) * min(
+            max((hi[t, 3] - lo[t, 3]) / box_h, 0.05), 1.0
         )
-    ]
-    for i in [i for i, c in enumerate(candidates) if c[4] > max_extent and c[1] > 1]:
-        # Too large for the class: several objects joined; split along the range.
-        parts, offsets, part_stats = _range_parts(
-            candidates[i][0], ranges, free, labels, stats, 0.5, box_w, box_h
-        )
-        for j, (n, tot, z, ext, f) in enumerate(part_stats.tolist()):
-            candidates.append((parts[offsets[j] : offsets[j + 1]], n, tot, z, ext, f))
-    best, best_score, best_w, best_log = None, -1.0, 1.0, 0.0
-    scored = []
-    for members, n, tot, z_c, ext, f in candidates:
+    pieces = []
+    for t in range(n_top):
+        if cand[t, 3] > max_extent and cand[t, 0] > 1:
+            # Too large for the class: several objects joined; split along the range.
+            parts, offsets, part_stats = _range_parts(
+                cand_pos[t], ranges, free, labels, stats, 0.5, box_w, box_h
+            )
+            for j in range(part_stats.shape[0]):
+                cand_pos.append(parts[offsets[j] : offsets[j + 1]])
+                pieces.append(part_stats[j])
+    n_cand = len(cand_pos)
+    scores = np.empty(n_cand)
+    best, best_score, best_w, best_log = -1, -1.0, 1.0, 0.0
+    for c in range(n_cand):
+        row = cand[c] if c < n_top else pieces[c - n_top]
+        n, tot, z_c, ext, f = row[0], row[1], row[2], row[3], row[4]
         # Box height underestimates the object when it is truncated/occluded: only penalise
         # depths nearer than expected (ratio < 1) and far beyond it, with a soft log-normal.
         log_ratio = math.log(z_c / z_expected)
-        w_depth = math.exp(-0.5 * (log_ratio / settings.depth_sigma) ** 2)
+        w_depth = math.exp(-0.5 * (log_ratio / depth_sigma) ** 2)
         if log_ratio > 0.0:
             w_depth = max(w_depth, math.exp(-0.5 * log_ratio**2))
         w_size = 1.0 if n < 2 or ext <= max_extent else 0.3
         # The object fills its box; a pole or a sign in front of it does not.
         score = n * (n / tot) * w_depth * w_size * (f if n > 1 else 0.0025) ** 0.5
-        scored.append((score, members))
+        scores[c] = score
         if score > best_score:
-            best, best_score, best_w, best_log = members, score, w_depth, log_ratio
-    r = ranges[best]
-    k = int(settings.near_quantile * (r.size - 1))
-    near = float(np.partition(r, k)[k])
+            best, best_score, best_w, best_log = c, score, w_depth, log_ratio
+    r = ranges[cand_pos[best]]
+    near = _kth(r, int(near_quantile * (r.size - 1)))
     gate = near + max_extent
     # The runner-up: the best candidate whose near surface is elsewhere along the ray.
     separation = max(1.0, 0.05 * near)
-    ru_score, ru_range = 0.0, float("nan")
-    for score, members in scored:
-        if score <= ru_score or members is best:
+    ru_score, ru_range = 0.0, np.nan
+    for c in range(n_cand):
+        if scores[c] <= ru_score or c == best:
             continue
-        rm = ranges[members]
-        km = int(settings.near_quantile * (rm.size - 1))
-        near_m = float(np.partition(rm, km)[km])
+        rm = ranges[cand_pos[c]]
+        near_m = _kth(rm, int(near_quantile * (rm.size - 1)))
         if abs(near_m - near) > separation:
-            ru_score, ru_range = float(score), near_m
-    return Selection(idx[best[r <= gate]], best_w, float(best_score), best_log, ru_score, ru_range)
+            ru_score, ru_range = scores[c], near_m
+    chosen = cand_pos[best][r <= gate]
+    return idx[chosen], best_w, best_score, best_log, ru_score, ru_range
+
+
+@njit
+def _kth(values, k):
+    """The k-th smallest of ``values`` (0-based): ``np.partition(values, k)[k]``."""
+    return np.partition(values, k)[k]
 
 
 @njit

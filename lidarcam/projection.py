@@ -147,18 +147,14 @@ def _project_pinhole(pts, T_cam_lidar, camera, min_depth_m, rows):
 def _pinhole_pass(pts, M, min_depth, width, height, v_lo, v_hi, k):
     """One pass over the (N, >=3) cloud: ``M @ [p, 1]`` per point, its pixel ``(u z, v z) * (1
     / z)``, the image test; for the points in front that fall left or right of the image
-    with ``v_lo <= v <= v_hi``, u and v by a division (empty when ``v_lo > v_hi``).
+    with ``v_lo <= v <= v_hi``, u and v by a division (none when ``v_lo > v_hi``). A second
+    pass fills the outputs, sized by the first (no cloud-sized buffers to fault in).
 
     Returns (index (M,) int64, uv (M, 2), z (M,), camera-frame points (M, 3) as ``K^-1 [u,
     v, 1] z``, beyond index (B,) int64, beyond uv (B, 2)), float64."""
     n = pts.shape[0]
     one = pts.dtype.type(1.0)
-    index = np.empty(n, np.int64)
-    o_uv = np.empty((n, 2), np.float64)
-    o_z = np.empty(n, np.float64)
-    o_pc = np.empty((n, 3), np.float64)
-    b_index = np.empty(n, np.int64)
-    b_uv = np.empty((n, 2), np.float64)
+    where = np.zeros(n, np.uint8)  # 1: in the image, 2: past a side border
     m, nb = 0, 0
     for i in range(n):
         x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
@@ -171,27 +167,43 @@ def _pinhole_pass(pts, M, min_depth, width, height, v_lo, v_hi, k):
         u = uz * inv_z
         v = vz * inv_z
         if u >= 0 and u < width and v >= 0 and v < height:
-            ud, vd, zd = np.float64(u), np.float64(v), np.float64(zc)
+            where[i] = 1
+            m += 1
+        elif (u < 1.0 or u >= width - 1.0) and v >= v_lo - 1.0 and v <= v_hi + 1.0:
+            # a superset first (u and v by 1/z and by division differ by far less than a
+            # pixel), then exactly the test on the divided u and v
+            ub, vb = uz / zc, vz / zc
+            if (ub < 0 or ub >= width) and vb >= v_lo and vb <= v_hi:
+                where[i] = 2
+                nb += 1
+    index = np.empty(m, np.int64)
+    o_uv = np.empty((m, 2))
+    o_z = np.empty(m)
+    o_pc = np.empty((m, 3))
+    b_index = np.empty(nb, np.int64)
+    b_uv = np.empty((nb, 2))
+    m, nb = 0, 0
+    for i in range(n):
+        if where[i] == 0:
+            continue
+        x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
+        zc = x * M[2, 0] + y * M[2, 1] + z * M[2, 2] + M[2, 3]
+        uz = x * M[0, 0] + y * M[0, 1] + z * M[0, 2] + M[0, 3]
+        vz = x * M[1, 0] + y * M[1, 1] + z * M[1, 2] + M[1, 3]
+        if where[i] == 1:
+            inv_z = one / zc
+            ud, vd, zd = np.float64(uz * inv_z), np.float64(vz * inv_z), np.float64(zc)
             yc = (vd - k[4]) * zd / k[3]
             o_uv[m, 0], o_uv[m, 1], o_z[m] = ud, vd, zd
             o_pc[m, 0] = ((ud - k[2]) * zd - k[1] * yc) / k[0]
             o_pc[m, 1], o_pc[m, 2] = yc, zd
             index[m] = i
             m += 1
-        elif v_lo <= v_hi:
-            ub, vb = uz / zc, vz / zc
-            if (ub < 0 or ub >= width) and vb >= v_lo and vb <= v_hi:
-                b_uv[nb, 0], b_uv[nb, 1] = np.float64(ub), np.float64(vb)
-                b_index[nb] = i
-                nb += 1
-    return (
-        index[:m].copy(),
-        o_uv[:m].copy(),
-        o_z[:m].copy(),
-        o_pc[:m].copy(),
-        b_index[:nb].copy(),
-        b_uv[:nb].copy(),
-    )
+        else:
+            b_uv[nb, 0], b_uv[nb, 1] = np.float64(uz / zc), np.float64(vz / zc)
+            b_index[nb] = i
+            nb += 1
+    return index, o_uv, o_z, o_pc, b_index, b_uv
 
 
 def camera_from_projection_matrix(P: np.ndarray, width: int, height: int):

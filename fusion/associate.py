@@ -201,8 +201,7 @@ def fuse_boxes(
     if settings.method == "cluster" and cut_rows:
         rows = (min(r[0] for r in cut_rows), max(r[1] for r in cut_rows))
     proj, beyond_uv, beyond_index = project_with_beyond(cloud, T_cam_lidar, camera, 0.1, rows)
-    # np.take on the whole contiguous rows: the same values as pts[index], several times faster
-    fov_lidar = np.ascontiguousarray(take_rows(cloud, proj.index)[:, :3])
+    fov_lidar = _xyz_rows(cloud, proj.index)
     plane = fit_ground_plane(fov_lidar, settings.ground) if settings.remove_ground else None
     ground = ground_mask(fov_lidar, plane, settings.ground.clearance_m)
     keep = np.flatnonzero(~ground)
@@ -379,6 +378,16 @@ def fuse_boxes(
             )
         )
     return FusionResult(objects, proj, ground, plane)
+
+
+@njit
+def _xyz_rows(cloud, index):
+    """``cloud[index, :3]`` as a new contiguous (K, 3) array of the cloud's type."""
+    out = np.empty((index.size, 3), cloud.dtype)
+    for j in range(index.size):
+        i = index[j]
+        out[j, 0], out[j, 1], out[j, 2] = cloud[i, 0], cloud[i, 1], cloud[i, 2]
+    return out
 
 
 @njit

@@ -69,7 +69,7 @@ def _scipy_reference(points, voxel_m):
 
 def test_labels_match_scipys_components_numbering_on_both_grids(rng, monkeypatch):
     """Same labels (and numbering: by each cluster's first voxel in x, y, z order) as scipy's
-    connected components, with the dense lookup table and with the sparse search."""
+    connected components, with the bitmap of the grid and with the sorted keys."""
     import lidarcam.fusion.clusters as clusters
 
     points = np.vstack(
@@ -77,5 +77,5 @@ def test_labels_match_scipys_components_numbering_on_both_grids(rng, monkeypatch
     )
     expected = _scipy_reference(points, 0.3)
     assert np.array_equal(voxel_clusters(points, 0.3), expected)
-    monkeypatch.setattr(clusters, "DENSE_CELLS", 0)  # force the sparse path
+    monkeypatch.setattr(clusters, "DENSE_CELLS_PER_POINT", 0)  # force the sorted keys
     assert np.array_equal(voxel_clusters(points, 0.3), expected)

@@ -1,4 +1,5 @@
-"""Small array kernels of the fusion's hot path, bit-for-bit equal to the plain numpy forms.
+"""Small array kernels of the fusion's hot path, bit-for-bit equal to the plain numpy forms
+(some compiled: :mod:`lidarcam.jit`).
 
 On this numpy, ``A[idx]`` on an (N, C) array is 3-6x slower than ``np.take(A, idx, axis=0)``,
 ``(A ** 2).sum(axis=1)`` on (N, 3) ~10x slower than adding the three squared columns, and
@@ -9,6 +10,8 @@ needs. The functions here give the same numbers (tests compare them bit for bit)
 from __future__ import annotations
 
 import numpy as np
+
+from lidarcam.jit import njit
 
 
 def take_rows(array: np.ndarray, index: np.ndarray) -> np.ndarray:
@@ -67,3 +70,110 @@ def median(values: np.ndarray) -> float:
     if a.size % 2:
         return float(part[k])
     return float((part[:k].max() + part[k]) / 2.0)
+
+
+@njit
+def xyz_rows(cloud, index):
+    """``cloud[index, :3]`` as a new contiguous (K, 3) array of the cloud's type."""
+    out = np.empty((index.size, 3), cloud.dtype)
+    for j in range(index.size):
+        i = index[j]
+        out[j, 0], out[j, 1], out[j, 2] = cloud[i, 0], cloud[i, 1], cloud[i, 2]
+    return out
+
+
+@njit
+def in_box_indices(u, v, x1, y1, x2, y2):
+    """The indices of the pixels with ``x1 <= u < x2``, ``y1 <= v <= y2``, in order."""
+    idx = np.empty(u.size, np.int64)
+    m = 0
+    for i in range(u.size):
+        if u[i] >= x1 and u[i] < x2 and v[i] >= y1 and v[i] <= y2:
+            idx[m] = i
+            m += 1
+    return idx[:m]
+
+
+@njit
+def ties_in_index_order(idx, values, order):
+    """``idx[order]`` where ``order`` sorts ``values`` (any sort), with each run of equal
+    values put in the order of ``idx`` (increasing): the stable sort's result."""
+    out = idx[order]
+    start = 0
+    for j in range(1, out.size + 1):
+        if j == out.size or values[order[j]] != values[order[start]]:
+            for a in range(start + 1, j):  # insertion sort of the (short) run
+                x = out[a]
+                b = a - 1
+                while b >= start and out[b] > x:
+                    out[b + 1] = out[b]
+                    b -= 1
+                out[b + 1] = x
+            start = j
+    return out
+
+
+NO_PLANE = np.array([0.0, 0.0, 0.0, np.inf])  # every point infinitely above it: no ground
+
+
+@njit
+def reference_points(cloud, rows, T, origin, plane, clearance):
+    """The rows of the (N, >=3) LiDAR ``cloud`` that are not ground (``plane`` [a, b, c, e]:
+    ``a x + b y + c z + e < clearance`` is ground, as :func:`ground_mask`), moved to the
+    reference frame by ``T`` (float64, as ``transform_points``): (positions in ``rows`` (M,),
+    P (M, 3), P - ``origin`` (M, 3))."""
+    k = rows.size
+    kept = np.empty(k, np.int64)
+    P = np.empty((k, 3))
+    centred = np.empty((k, 3))
+    m = 0
+    for j in range(k):
+        i = rows[j]
+        x, y, z = np.float64(cloud[i, 0]), np.float64(cloud[i, 1]), np.float64(cloud[i, 2])
+        if x * plane[0] + y * plane[1] + z * plane[2] + plane[3] < clearance:
+            continue
+        kept[m] = j
+        for c in range(3):
+            P[m, c] = x * T[c, 0] + y * T[c, 1] + z * T[c, 2] + T[c, 3]
+            centred[m, c] = P[m, c] - origin[c]
+        m += 1
+    return kept[:m], P[:m], centred[:m]
+
+
+@njit
+def covered_share(k, boxes, rank):
+    x1, y1, x2, y2 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+    near = np.zeros(boxes.shape[0], np.bool_)
+    any_near = False
+    for j in range(boxes.shape[0]):
+        b = boxes[j]
+        if rank[j] < rank[k] and b[0] <= x2 and b[2] >= x1 and b[1] <= y2 and b[3] >= y1:
+            near[j] = True
+            any_near = True
+    if not any_near:
+        return 0.0
+    covered = 0
+    for a in range(16):
+        gy = y1 + (y2 - y1) * (a / 15.0)
+        for c in range(16):
+            gx = x1 + (x2 - x1) * (c / 15.0)
+            for j in range(boxes.shape[0]):
+                b = boxes[j]
+                if near[j] and gx >= b[0] and gx <= b[2] and gy >= b[1] and gy <= b[3]:
+                    covered += 1
+                    break
+    return covered / 256.0
+
+
+@njit
+def column_median(points, rows, column):
+    """``np.median(points[rows, column])`` of a non-empty (K,) index: the same value (the
+    middle one, or the mean of the two middle ones), in one compiled call."""
+    values = np.empty(rows.size)
+    for j in range(rows.size):
+        values[j] = points[rows[j], column]
+    k = values.size // 2
+    part = np.partition(values, k)
+    if values.size % 2:
+        return part[k]
+    return (part[:k].max() + part[k]) / 2.0

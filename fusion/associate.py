@@ -31,7 +31,18 @@ import numpy as np
 
 from lidarcam.camera import CameraModel
 from lidarcam.errors import ConfigError, DataError
-from lidarcam.fusion.arrays import median, percentile_linear, row_norms, take_rows
+from lidarcam.fusion.arrays import (
+    NO_PLANE,
+    column_median,
+    covered_share,
+    in_box_indices,
+    percentile_linear,
+    reference_points,
+    row_norms,
+    take_rows,
+    ties_in_index_order,
+    xyz_rows,
+)
 from lidarcam.fusion.border import border_sides, extend_past_border
 from lidarcam.fusion.clusters import range_adaptive_clusters
 from lidarcam.fusion.ground import fit_ground_plane, ground_mask
@@ -41,7 +52,6 @@ from lidarcam.fusion.settings import FusionSettings
 from lidarcam.fusion.shape import ground_basis, heading_spread, object_box
 from lidarcam.fusion.uncertainty import ObjectDiagnostics, object_sigmas, sigma_reasons
 from lidarcam.geometry import as_points, check_transform, transform_points
-from lidarcam.jit import njit
 from lidarcam.limits import limits
 from lidarcam.projection import Projection, project_with_beyond
 
@@ -201,7 +211,7 @@ def fuse_boxes(
     if settings.method == "cluster" and cut_rows:
         rows = (min(r[0] for r in cut_rows), max(r[1] for r in cut_rows))
     proj, beyond_uv, beyond_index = project_with_beyond(cloud, T_cam_lidar, camera, 0.1, rows)
-    fov_lidar = _xyz_rows(cloud, proj.index)
+    fov_lidar = xyz_rows(cloud, proj.index)
     plane = fit_ground_plane(fov_lidar, settings.ground) if settings.remove_ground else None
     ground = ground_mask(fov_lidar, plane, settings.ground.clearance_m)
     keep = np.flatnonzero(~ground)
@@ -236,9 +246,9 @@ def fuse_boxes(
         y1, y2 = box[1] - margin * h, box[3] + margin * h
         # the points with x1 <= u < x2, y1 <= v <= y2, in the order of u (ties: of index);
         # one scan per box is much cheaper than sorting every point by u
-        idx = _in_box(u_all, v_all, x1, y1, x2, y2)
+        idx = in_box_indices(u_all, v_all, x1, y1, x2, y2)
         u = np.take(u_all, idx)
-        return _ties_by_index(idx, u, np.argsort(u))  # numpy's quicksort: SIMD, not stable
+        return ties_in_index_order(idx, u, np.argsort(u))  # numpy's quicksort: SIMD, not stable
 
     def inside(idx, box, shrink):
         w, h = box[2] - box[0], box[3] - box[1]
@@ -266,8 +276,8 @@ def fuse_boxes(
             for idx in cand:
                 in_any[idx] = True
             union = np.flatnonzero(in_any)
-            _, P_union, centred = _reference_points(
-                fov_lidar, keep[union], T_ref_lidar, T_ref_cam[:3, 3], _NO_PLANE, 0.0
+            _, P_union, centred = reference_points(
+                fov_lidar, keep[union], T_ref_lidar, T_ref_cam[:3, 3], NO_PLANE, 0.0
             )
             P[union] = P_union
             labels[union] = range_adaptive_clusters(
@@ -380,87 +390,19 @@ def fuse_boxes(
     return FusionResult(objects, proj, ground, plane)
 
 
-@njit
-def _xyz_rows(cloud, index):
-    """``cloud[index, :3]`` as a new contiguous (K, 3) array of the cloud's type."""
-    out = np.empty((index.size, 3), cloud.dtype)
-    for j in range(index.size):
-        i = index[j]
-        out[j, 0], out[j, 1], out[j, 2] = cloud[i, 0], cloud[i, 1], cloud[i, 2]
-    return out
-
-
-@njit
-def _in_box(u, v, x1, y1, x2, y2):
-    """The indices of the pixels with ``x1 <= u < x2``, ``y1 <= v <= y2``, in order."""
-    idx = np.empty(u.size, np.int64)
-    m = 0
-    for i in range(u.size):
-        if u[i] >= x1 and u[i] < x2 and v[i] >= y1 and v[i] <= y2:
-            idx[m] = i
-            m += 1
-    return idx[:m]
-
-
-@njit
-def _ties_by_index(idx, values, order):
-    """``idx[order]`` where ``order`` sorts ``values`` (any sort), with each run of equal
-    values put in the order of ``idx`` (increasing): the stable sort's result."""
-    out = idx[order]
-    start = 0
-    for j in range(1, out.size + 1):
-        if j == out.size or values[order[j]] != values[order[start]]:
-            for a in range(start + 1, j):  # insertion sort of the (short) run
-                x = out[a]
-                b = a - 1
-                while b >= start and out[b] > x:
-                    out[b + 1] = out[b]
-                    b -= 1
-                out[b + 1] = x
-            start = j
-    return out
-
-
 def _past_border(cloud, uv, index, T_ref_lidar, T_ref_cam, plane, settings):
     """(P (M, 3) reference frame, uv (M, 2), cloud index (M,), P - the camera's position) of
     the non-ground points among the points past the image border (pixels ``uv``, ``index``
     into the (N, >=3) ``cloud``)."""
-    off, P, centred = _reference_points(
+    off, P, centred = reference_points(
         cloud,
         index,
         T_ref_lidar,
         T_ref_cam[:3, 3],
-        _NO_PLANE if plane is None else plane,
+        NO_PLANE if plane is None else plane,
         settings.ground.clearance_m,
     )
     return P, take_rows(uv, off), index[off], centred
-
-
-_NO_PLANE = np.array([0.0, 0.0, 0.0, np.inf])  # every point infinitely above it: no ground
-
-
-@njit
-def _reference_points(cloud, rows, T, origin, plane, clearance):
-    """The rows of the (N, >=3) LiDAR ``cloud`` that are not ground (``plane`` [a, b, c, e]:
-    ``a x + b y + c z + e < clearance`` is ground, as :func:`ground_mask`), moved to the
-    reference frame by ``T`` (float64, as ``transform_points``): (positions in ``rows`` (M,),
-    P (M, 3), P - ``origin`` (M, 3))."""
-    k = rows.size
-    kept = np.empty(k, np.int64)
-    P = np.empty((k, 3))
-    centred = np.empty((k, 3))
-    m = 0
-    for j in range(k):
-        i = rows[j]
-        x, y, z = np.float64(cloud[i, 0]), np.float64(cloud[i, 1]), np.float64(cloud[i, 2])
-        if x * plane[0] + y * plane[1] + z * plane[2] + plane[3] < clearance:
-            continue
-        kept[m] = j
-        for c in range(3):
-            P[m, c] = x * T[c, 0] + y * T[c, 1] + z * T[c, 2] + T[c, 3]
-            centred[m, c] = P[m, c] - origin[c]
-        m += 1
-    return kept[:m], P[:m], centred[:m]
 
 
 _OFF_IMAGE = (-10.0, -10.0, -9.0, -9.0)  # stands in for a bad box: no point can fall in it
@@ -530,36 +472,11 @@ def _diagnostics(box, selection, distance, uv, r_box, camera, spread, shared, bo
 
 
 def _median_depth(P: np.ndarray, sel: np.ndarray) -> float:
-    return median(np.take(P[:, 2], sel)) if sel.size else np.inf
+    return column_median(P, sel, 2) if sel.size else np.inf
 
 
 def _overlap_by_nearer(k: int, boxes: np.ndarray, rank: np.ndarray) -> float:
     """Share of box k's area covered by the union of boxes settled as nearer (16x16 raster
     of its area: 16 points per axis from edge to edge). ``boxes`` (B, 4) are every box's
     (x1, y1, x2, y2), ``rank`` their order nearest first."""
-    return _raster_covered(k, boxes, rank)
-
-
-@njit
-def _raster_covered(k, boxes, rank):
-    x1, y1, x2, y2 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
-    near = np.zeros(boxes.shape[0], np.bool_)
-    any_near = False
-    for j in range(boxes.shape[0]):
-        b = boxes[j]
-        if rank[j] < rank[k] and b[0] <= x2 and b[2] >= x1 and b[1] <= y2 and b[3] >= y1:
-            near[j] = True
-            any_near = True
-    if not any_near:
-        return 0.0
-    covered = 0
-    for a in range(16):
-        gy = y1 + (y2 - y1) * (a / 15.0)
-        for c in range(16):
-            gx = x1 + (x2 - x1) * (c / 15.0)
-            for j in range(boxes.shape[0]):
-                b = boxes[j]
-                if near[j] and gx >= b[0] and gx <= b[2] and gy >= b[1] and gy <= b[3]:
-                    covered += 1
-                    break
-    return covered / 256.0
+    return covered_share(k, boxes, rank)

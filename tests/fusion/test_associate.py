@@ -281,15 +281,15 @@ def test_overlap_by_nearer_only_rasterises_touching_boxes_same_share(rng):
 def test_box_candidates_are_in_the_stable_order_of_u(rng):
     """The candidates of a box: the pixels inside it (u < x2, v <= y2), ordered by u with
     ties in index order, as a stable sort gives them (many ties: whole pixels)."""
-    from lidarcam.fusion.associate import _in_box, _ties_by_index
+    from lidarcam.fusion.arrays import in_box_indices, ties_in_index_order
 
     u = rng.integers(0, 50, 3000).astype(np.float64)
     v = rng.uniform(0, 100, 3000)
-    idx = _in_box(u, v, 10.0, 20.0, 40.0, 80.0)
+    idx = in_box_indices(u, v, 10.0, 20.0, 40.0, 80.0)
     inside = np.flatnonzero((u >= 10) & (u < 40) & (v >= 20) & (v <= 80))
     np.testing.assert_array_equal(idx, inside)
     values = u[idx]
     expected = idx[np.argsort(values, kind="stable")]
-    np.testing.assert_array_equal(_ties_by_index(idx, values, np.argsort(values)), expected)
+    np.testing.assert_array_equal(ties_in_index_order(idx, values, np.argsort(values)), expected)
     empty = np.zeros(0, np.int64)
-    assert _ties_by_index(empty, np.zeros(0), empty).size == 0
+    assert ties_in_index_order(empty, np.zeros(0), empty).size == 0

@@ -177,3 +177,54 @@ def column_median(points, rows, column):
     if values.size % 2:
         return part[k]
     return (part[:k].max() + part[k]) / 2.0
+
+
+@njit
+def block_sum(a, lo, n):
+    """Sum of ``a[lo:lo + n]``, n <= 128, as numpy's pairwise sum of a block: sequential below
+    8 terms, else eight running sums, combined pairwise, then the remainder."""
+    res, i = a.dtype.type(0.0), lo
+    if n >= 8:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        for i in range(lo + 8, lo + n - n % 8, 8):
+            r0, r1, r2, r3 = r0 + a[i], r1 + a[i + 1], r2 + a[i + 2], r3 + a[i + 3]
+            r4, r5, r6, r7 = r4 + a[i + 4], r5 + a[i + 5], r6 + a[i + 6], r7 + a[i + 7]
+        res, i = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), lo + n - n % 8
+    while i < lo + n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@njit
+def pairwise_sum(a, ranges, sums):
+    """Sum of the (N,) array ``a`` in numpy's order (``a.sum()``: blocks of at most 128 terms,
+    halved at multiples of 8, left half + right half), so that the criterion's argmax is
+    numpy's; scratch ``ranges`` (64, 2) int64, ``sums`` (64,) a's dtype: the halves waiting.
+    Iterative: numba's disk cache cannot hold a recursive function (numba issue 6061)."""
+    lo, n = 0, a.shape[0]
+    if n <= 128:
+        return a.dtype.type(0.0) + block_sum(a, lo, n)
+    top = -1
+    while True:
+        while n > 128:  # into the left half; the right half waits on the stack
+            half = n // 2 - (n // 2) % 8
+            top += 1
+            ranges[top, 0], ranges[top, 1] = lo + half, n - half
+            n = half
+        total = block_sum(a, lo, n)
+        while top >= 0 and ranges[top, 1] < 0:  # a right half done: its node is done
+            total = sums[top] + total
+            top -= 1
+        if top < 0:
+            return a.dtype.type(0.0) + total
+        sums[top] = total  # a left half done: now its right half
+        lo, n = ranges[top, 0], ranges[top, 1]
+        ranges[top, 1] = -1
+
+
+@njit
+def numpy_sum(a):
+    """:func:`pairwise_sum` of ``a`` (numpy's ``a.sum()``)."""
+    return pairwise_sum(a, np.empty((64, 2), np.int64), np.empty(64, a.dtype))

@@ -12,8 +12,11 @@ import math
 
 import numpy as np
 
+from lidarcam.errors import ConfigError
+from lidarcam.fusion.arrays import numpy_sum, pairwise_sum
 from lidarcam.fusion.priors import ClassPrior
-from lidarcam.geometry import as_points, dot3
+from lidarcam.geometry import as_points
+from lidarcam.jit import njit
 
 TORSO_DEPTH_M = 0.25  # chest depth of an adult: the part of a person the LiDAR sees
 HEADING_MAX_POINTS = 160  # the L-shape criteria sum over at most this many points
@@ -44,35 +47,168 @@ def ground_basis(up: np.ndarray) -> np.ndarray:
     return np.array([a, b, (x, y, z)])
 
 
-def _closeness(q0: np.ndarray, q1: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+@njit
+def _closeness(q0, q1, cos, sin):
     """Closeness criterion (Zhang et al. 2017) of ground-plane points (x ``q0``, y ``q1``, each
-    (N,) contiguous) for each heading (K,) given by its ``cos`` and ``sin``; (K, N) arrays so
-    that every reduction runs along contiguous memory."""
-    c1 = cos[:, None] * q0 + sin[:, None] * q1
-    c2 = cos[:, None] * q1 - sin[:, None] * q0
-    d1 = np.minimum(c1.max(axis=1)[:, None] - c1, c1 - c1.min(axis=1)[:, None])
-    d2 = np.minimum(c2.max(axis=1)[:, None] - c2, c2 - c2.min(axis=1)[:, None])
-    np.minimum(d1, d2, out=d1)
-    np.maximum(d1, 0.05, out=d1)
-    return (1.0 / d1).sum(axis=1)
+    (N,), N >= 1) for each heading (K,) given by its ``cos`` and ``sin``: (K,) in the points'
+    dtype (float32 stays float32), the sum over the points of 1 / max(their distance to the
+    nearest edge of the heading's bounding rectangle, 5 cm), summed in numpy's order."""
+    n, k = q0.shape[0], cos.shape[0]
+    one, floor = q0.dtype.type(1.0), q0.dtype.type(0.05)
+    hi1, lo1, hi2, lo2 = np.empty((4, k), q0.dtype)
+    for j in range(k):
+        hi1[j] = lo1[j] = cos[j] * q0[0] + sin[j] * q1[0]
+        hi2[j] = lo2[j] = cos[j] * q1[0] - sin[j] * q0[0]
+    for i in range(1, n):  # the rectangles' edges: all headings at once (a vector loop)
+        x0, x1 = q0[i], q1[i]
+        for j in range(k):
+            a, b = cos[j] * x0 + sin[j] * x1, cos[j] * x1 - sin[j] * x0
+            hi1[j] = a if a > hi1[j] else hi1[j]
+            lo1[j] = a if a < lo1[j] else lo1[j]
+            hi2[j] = b if b > hi2[j] else hi2[j]
+            lo2[j] = b if b < lo2[j] else lo2[j]
+    w, score = np.empty_like(q0), np.empty(k, q0.dtype)
+    ranges, sums = np.empty((64, 2), np.int64), np.empty(64, q0.dtype)
+    for j in range(k):
+        c, s, h1, l1, h2, l2 = cos[j], sin[j], hi1[j], lo1[j], hi2[j], lo2[j]
+        for i in range(n):  # selects, not min/max: a vector loop
+            a, b = c * q0[i] + s * q1[i], c * q1[i] - s * q0[i]
+            d1 = h1 - a if h1 - a < a - l1 else a - l1
+            d2 = h2 - b if h2 - b < b - l2 else b - l2
+            d = d1 if d1 < d2 else d2
+            w[i] = one / (d if d > floor else floor)
+        score[j] = pairwise_sum(w, ranges, sums)
+    return score
+
+
+@njit
+def _ground_coords(points, basis, step, dtype):
+    """(x, y, up) coordinates ``(points[::step] @ basis.T).T`` of (N, 3) points: (3, M) of
+    ``dtype`` (computed in float64 as numpy's ``dot3``, then rounded)."""
+    m = (points.shape[0] + step - 1) // step
+    q = np.empty((3, m), dtype)
+    for i in range(m):
+        x, y, z = points[i * step, 0], points[i * step, 1], points[i * step, 2]
+        for r in range(3):
+            q[r, i] = x * basis[r, 0] + y * basis[r, 1] + z * basis[r, 2]
+    return q
+
+
+@njit
+def _box_heading(points, basis, step, coarse_cos, coarse_sin, fine_cos, fine_sin):
+    """The ground coordinates (3, N) of the (N, 3) points, and the L-shape fit on every
+    ``step``-th (``step`` 0: no fit): (coarse index, fine index) of the best heading, searched
+    on the coarse headings then on the (coarse, fine) ones around the best; (-1, -1) and the
+    sums of x and y (numpy's order) when not fitted."""
+    q = _ground_coords(points, basis, 1, np.float64)
+    if step == 0:
+        return q, -1, -1, numpy_sum(q[0]), numpy_sum(q[1])
+    q0, q1 = q[0, ::step].copy(), q[1, ::step].copy()
+    coarse = np.argmax(_closeness(q0, q1, coarse_cos, coarse_sin))
+    fine = np.argmax(_closeness(q0, q1, fine_cos[coarse], fine_sin[coarse]))
+    return q, coarse, fine, 0.0, 0.0
 
 
 _COARSE = np.radians(np.arange(0.0, 90.0, 6.0))
 _COARSE_COS, _COARSE_SIN = np.cos(_COARSE), np.sin(_COARSE)
 _FINE = np.radians(np.arange(-5.0, 6.0, 1.0))
+# (coarse, fine) headings of the fine search around each coarse one, and their cos, sin (the
+# same numbers as np.cos(coarse + _FINE) for one coarse heading: tests/fusion/test_shape_jit)
+_FINE_ALL = _COARSE[:, None] + _FINE
+_FINE_COS, _FINE_SIN = np.cos(_FINE_ALL), np.sin(_FINE_ALL)
+_HEADINGS = np.mod(_FINE_ALL, np.pi / 2).tolist()  # the fitted heading in [0, pi/2)
+_NO_RAYS = (np.empty(0),) * 3
 
 
-def _best_heading(q0: np.ndarray, q1: np.ndarray) -> float:
-    """L-shape fitting of ground-plane points (x ``q0``, y ``q1``, (N,) contiguous): the
-    rectangle's heading in [0, pi/2), searched every 6 degrees, then every degree around the
-    best."""
-    coarse = _COARSE[int(np.argmax(_closeness(q0, q1, _COARSE_COS, _COARSE_SIN)))]
-    fine = coarse + _FINE
-    best = fine[int(np.argmax(_closeness(q0, q1, np.cos(fine), np.sin(fine))))]
-    return float(np.mod(best, np.pi / 2))
+@njit
+def _order_stat(a, k, lo, hi):
+    """Rearrange ``a[lo:hi + 1]`` (k in it, no NaN) so that ``a[k]`` is its (k - lo)-th
+    smallest, none larger before it, none smaller after it (Hoare's selection, median of
+    three); returns ``a[k]``."""
+    while hi > lo:
+        mid = (lo + hi) // 2
+        if a[mid] < a[lo]:
+            a[mid], a[lo] = a[lo], a[mid]
+        if a[hi] < a[lo]:
+            a[hi], a[lo] = a[lo], a[hi]
+        if a[hi] < a[mid]:
+            a[hi], a[mid] = a[mid], a[hi]
+        pivot = a[mid]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return a[k]
 
 
-def _extend(lo: float, hi: float, target: float, centred: bool = False) -> tuple[float, float]:
+@njit
+def _ends(a, k):
+    """(k-th smallest, k-th largest) of the (N,) array ``a`` (N > k, no NaN): exact order
+    statistics (``np.partition``'s numbers); ``a`` is reordered."""
+    n = a.shape[0]
+    if n < 512 or 8 * (k + 1) > n:
+        low = _order_stat(a, k, 0, n - 1)
+        if n - 1 - k > k:
+            return low, _order_stat(a, n - 1 - k, k + 1, n - 1)
+        return low, _order_stat(a, n - 1 - k, 0, k)
+    # Few at each end: when at least k + 1 values are <= t, the k + 1 smallest are among
+    # them; t from a sample of 128, so that a few times k + 1 are (else: the whole array).
+    sample = a[:: n // 128].copy()
+    m = sample.shape[0]
+    expect = m * (k + 1) / n
+    r = min(m - 1, int(expect + 3.0 * np.sqrt(expect) + 2.0))
+    t_lo, t_hi = _order_stat(sample, r, 0, m - 1), _order_stat(sample, m - 1 - r, 0, m - 1)
+    low, high = np.empty_like(a), np.empty_like(a)
+    n_lo = n_hi = 0
+    for i in range(n):  # no branch: every value is written, the count moves when it is in
+        low[n_lo], high[n_hi] = a[i], a[i]
+        n_lo += a[i] <= t_lo
+        n_hi += a[i] >= t_hi
+    lo = _order_stat(low, k, 0, n_lo - 1) if n_lo > k else _order_stat(a, k, 0, n - 1)
+    if n_hi > k:
+        return lo, _order_stat(high, n_hi - 1 - k, 0, n_hi - 1)
+    return lo, _order_stat(a, n - 1 - k, 0, n - 1)
+
+
+# Python's max(a, b) and min(a, b): the first unless the second is larger (smaller)
+@njit
+def _max(a, b):
+    return b if b > a else a
+
+
+@njit
+def _min(a, b):
+    return b if b < a else a
+
+
+@njit
+def _hilo(a):
+    """(max, min) of the (N,) array ``a`` (N >= 1, no NaN): four running pairs, not one chain
+    of dependent compares (numba's ``a.max()`` also tests every value for NaN)."""
+    n = a.shape[0]
+    h0 = h1 = h2 = h3 = l0 = l1 = l2 = l3 = a[0]
+    for i in range(0, n - n % 4, 4):
+        h0, h1, h2, h3 = _max(h0, a[i]), _max(h1, a[i + 1]), _max(h2, a[i + 2]), _max(h3, a[i + 3])
+        l0, l1, l2, l3 = _min(l0, a[i]), _min(l1, a[i + 1]), _min(l2, a[i + 2]), _min(l3, a[i + 3])
+    for i in range(n - n % 4, n):
+        h0, l0 = _max(h0, a[i]), _min(l0, a[i])
+    return _max(_max(h0, h1), _max(h2, h3)), _min(_min(l0, l1), _min(l2, l3))
+
+
+@njit
+def _extend(lo, hi, target, centred):
     """Extend the visible span [lo, hi] (origin at the sensor, 0) to at least ``target``:
     away from the sensor, or about the span's middle when ``centred`` (people: the box holds
     the swing of arms and legs around the body the LiDAR sees)."""
@@ -86,12 +222,104 @@ def _extend(lo: float, hi: float, target: float, centred: bool = False) -> tuple
     return mid - target / 2, mid + target / 2
 
 
-def _robust_span(values: np.ndarray, quantile: float) -> tuple[float, float]:
-    if values.size >= 20:
-        k = int(quantile * (values.size - 1))
-        part = np.partition(values, (k, values.size - 1 - k))
-        return float(part[k]), float(part[values.size - 1 - k])
-    return float(values.min()), float(values.max())
+@njit
+def _box_fit(q, cos, sin, quantile, size, small, ground, basis, origin, left, right):
+    """:func:`object_box` from the points' ground coordinates ``q`` (3, N), N >= 1, and the
+    heading (``cos``, ``sin``): ``size`` (width, length, height) of the class, ``small`` its
+    "no sides" flag, ``ground`` offset (NaN: unknown), the side rays (3,) ``origin``, ``left``,
+    ``right`` (empty: none). Returns (centre (3,), distance), by Python's float arithmetic."""
+    n = q.shape[1]
+    c0, c1 = np.empty(n), np.empty(n)
+    for i in range(n):
+        c0[i] = q[0, i] * cos + q[1, i] * sin
+        c1[i] = q[1, i] * cos - q[0, i] * sin
+    view0, view1 = numpy_sum(c0) / n, numpy_sum(c1) / n  # the mean point on the axes
+    spans = np.empty((2, 2))
+    if n >= 20:  # robust spans: between the quantiles
+        k = int(quantile * (n - 1))
+        spans[0, 0], spans[0, 1] = _ends(c0, k)
+        spans[1, 0], spans[1, 1] = _ends(c1, k)
+    else:
+        spans[0, 1], spans[0, 0] = _hilo(c0)
+        spans[1, 1], spans[1, 0] = _hilo(c1)
+    ext0, ext1 = spans[0, 1] - spans[0, 0], spans[1, 1] - spans[1, 0]
+    if _max(ext0, ext1) > 1.2 * size[0]:
+        length_axis = 0 if ext0 >= ext1 else 1
+    else:  # one face seen: the axis along the viewing ray is the object's length
+        length_axis = 0 if abs(view0) >= abs(view1) else 1
+    full = np.empty((2, 2))
+    for axis in range(2):
+        target = size[1] if axis == length_axis else size[0]
+        full[axis, 0], full[axis, 1] = _extend(spans[axis, 0], spans[axis, 1], target, small)
+    if origin.shape[0]:
+        _fit_inside_rays(full, spans, cos, sin, basis, origin, left, right)
+    mid0, mid1 = (full[0, 0] + full[0, 1]) / 2, (full[1, 0] + full[1, 1]) / 2
+    c_a = mid0 * cos - mid1 * sin  # (mid @ axes): the centre on the ground axes
+    c_b = mid0 * sin + mid1 * cos
+    top, bottom = _hilo(q[2])
+    if not np.isnan(ground):
+        bottom = _min(bottom, ground)
+    if top - bottom < 0.5 * size[2]:
+        bottom = top - size[2]
+    half = (top + bottom) / 2
+    center = np.empty(3)
+    for r in range(3):
+        center[r] = c_a * basis[0, r] + c_b * basis[1, r] + half * basis[2, r]
+    # Nearest point of the box to the origin: per axis, the gap from 0 to the span.
+    square = 0.0
+    for lo, hi in ((spans[0, 0], spans[0, 1]), (spans[1, 0], spans[1, 1]), (bottom, top)):
+        gap = _max(_max(lo, 0.0), -hi)
+        square += gap * gap
+    distance = np.sqrt(square)
+    if small:  # a person's box front is ahead of the body the LiDAR sees (arms, legs)
+        distance = _max(distance - (size[0] - TORSO_DEPTH_M) / 2, 0.0)
+    return center, distance
+
+
+@njit
+def _on_axes(v, basis, cos, sin):
+    """(v @ basis[0], v @ basis[1]) @ axes.T, axes = [[cos, sin], [-sin, cos]]."""
+    g0 = v[0] * basis[0, 0] + v[1] * basis[0, 1] + v[2] * basis[0, 2]
+    g1 = v[0] * basis[1, 0] + v[1] * basis[1, 1] + v[2] * basis[1, 2]
+    return g0 * cos + g1 * sin, g0 * -sin + g1 * cos
+
+
+@njit
+def _fit_inside_rays(full, spans, cos, sin, basis, origin, left, right):
+    """Slide the completed rectangle ``full`` (2, 2) (in place) along each axis, within what
+    keeps the visible points (``spans``) inside it, so that it lies between the two side rays
+    of its 2-D box (ground plane; heading ``cos``, ``sin``)."""
+    o = _on_axes(origin, basis, cos, sin)
+    d_left, d_right = _on_axes(left, basis, cos, sin), _on_axes(right, basis, cos, sin)
+    # Inward normals of the two side lines (the frustum lies between them).
+    n_left = (-d_left[1], d_left[0])
+    n_right = (d_right[1], -d_right[0])
+    if n_left[0] * d_right[0] + n_left[1] * d_right[1] < 0:
+        n_left, n_right = (-n_left[0], -n_left[1]), (-n_right[0], -n_right[1])
+    for axis in range(2):
+        lo_shift = spans[axis, 1] - full[axis, 1]  # <= 0: keep the visible points inside
+        hi_shift = spans[axis, 0] - full[axis, 0]  # >= 0
+        # A face turned to the sensor is seen: the box never grows in front of it.
+        if spans[axis, 0] - o[axis] >= 0:
+            lo_shift = _max(lo_shift, spans[axis, 0] - full[axis, 0])
+        elif spans[axis, 1] - o[axis] <= 0:
+            hi_shift = _min(hi_shift, spans[axis, 1] - full[axis, 1])
+        shift = 0.0
+        for n in (n_left, n_right):
+            gap = np.inf  # the least over the corners (finite: Python's min of them)
+            for a in (full[0, 0], full[0, 1]):
+                for b in (full[1, 0], full[1, 1]):
+                    gap = _min(gap, (a - o[0]) * n[0] + (b - o[1]) * n[1])
+            if gap < 0 and abs(n[axis]) > 1e-6:
+                shift += -gap / n[axis]
+        shift = _min(_max(shift, lo_shift), hi_shift)
+        full[axis, 0] += shift
+        full[axis, 1] += shift
+
+
+def _check_quantile(quantile: float) -> None:
+    if not 0.0 <= quantile <= 1.0:  # the compiled loops index by it, unchecked
+        raise ConfigError(f"quantile: expected a number in [0, 1], got {quantile}")
 
 
 def object_box(
@@ -117,87 +345,28 @@ def object_box(
     Returns:
         (centre (3,), range from the origin to the nearest point of the box): the same
         definitions as the KITTI ground truth (box centre, nearest point of the 3-D box).
+    Raises:
+        ConfigError: ``quantile`` is not in [0, 1].
     """
-    q0, q1, h = dot3(points, basis[0]), dot3(points, basis[1]), dot3(points, basis[2])
-    n = q0.shape[0]
+    _check_quantile(quantile)
     small = max(prior.length_m, prior.width_m) < 1.0
-    if n < 3 or small:
+    n = points.shape[0]
+    # heading from at most HEADING_MAX_POINTS (evenly picked): the criterion sums them
+    step = 0 if n < 3 or small else max(1, n // HEADING_MAX_POINTS)
+    q, coarse, fine, sum0, sum1 = _box_heading(
+        points, basis, step, _COARSE_COS, _COARSE_SIN, _FINE_COS, _FINE_SIN
+    )
+    if step == 0:
         # Too few points, or an object too small for its sides to show (people, cones):
         # face the sensor, so the nearest point is the middle of the front face.
-        theta = math.atan2(float(q1.sum()) / n, float(q0.sum()) / n) % (math.pi / 2)
-    else:  # heading from at most HEADING_MAX_POINTS (evenly picked): the criterion sums them
-        step = max(1, n // HEADING_MAX_POINTS)
-        theta = _best_heading(q0[::step].copy(), q1[::step].copy())
+        theta = math.atan2(sum1 / n, sum0 / n) % (math.pi / 2)
+    else:
+        theta = _HEADINGS[coarse][fine]
     cos, sin = math.cos(theta), math.sin(theta)
-    axes = np.array([[cos, sin], [-sin, cos]])
-    coords = (q0 * cos + q1 * sin, q1 * cos - q0 * sin)
-    spans = [_robust_span(c, quantile) for c in coords]
-    ext = [hi - lo for lo, hi in spans]
-    view = (float(coords[0].sum()) / n, float(coords[1].sum()) / n)  # their means
-    if max(ext) > 1.2 * prior.width_m:
-        length_axis = 0 if ext[0] >= ext[1] else 1
-    else:  # one face seen: the axis along the viewing ray is the object's length
-        length_axis = 0 if abs(view[0]) >= abs(view[1]) else 1
-    targets = [prior.width_m, prior.width_m]
-    targets[length_axis] = prior.length_m
-    full = [_extend(lo, hi, t, small) for (lo, hi), t in zip(spans, targets, strict=True)]
-    if side_rays is not None:
-        full = _fit_inside_rays(full, spans, axes, basis, side_rays)
-    mid = [(a + b) / 2 for a, b in full]
-    c_a = mid[0] * cos - mid[1] * sin  # (mid @ axes): the centre on the ground axes
-    c_b = mid[0] * sin + mid[1] * cos
-    top = float(h.max())
-    bottom = float(h.min()) if ground_offset is None else min(float(h.min()), ground_offset)
-    if top - bottom < 0.5 * prior.height_m:
-        bottom = top - prior.height_m
-    center = c_a * basis[0] + c_b * basis[1] + (top + bottom) / 2 * basis[2]
-    # Nearest point of the box to the origin: per axis, the gap from 0 to the span.
-    gaps = [max(lo, 0.0, -hi) for lo, hi in spans] + [max(bottom, 0.0, -top)]
-    distance = math.sqrt(sum(g * g for g in gaps))
-    if small:  # a person's box front is ahead of the body the LiDAR sees (arms, legs)
-        distance = max(distance - (prior.width_m - TORSO_DEPTH_M) / 2, 0.0)
-    return center, distance
-
-
-def _fit_inside_rays(full, spans, axes, basis, side_rays):
-    """Slide the completed rectangle along each axis, within what keeps the visible points
-    inside it, so that it lies between the two side rays of its 2-D box (ground plane).
-    (Two-vectors as Python floats: numpy's per-call cost dwarfs arithmetic this small.)"""
-    origin, left, right = side_rays
-    b0, b1 = basis[0].tolist(), basis[1].tolist()
-    (a00, a01), (a10, a11) = axes.tolist()
-
-    def on_axes(v):  # (v @ basis[0], v @ basis[1]) @ axes.T
-        v = v.tolist()
-        g0 = v[0] * b0[0] + v[1] * b0[1] + v[2] * b0[2]
-        g1 = v[0] * b1[0] + v[1] * b1[1] + v[2] * b1[2]
-        return g0 * a00 + g1 * a01, g0 * a10 + g1 * a11
-
-    o = on_axes(origin)
-    d_left, d_right = on_axes(left), on_axes(right)
-    # Inward normals of the two side lines (the frustum lies between them).
-    n_left = (-d_left[1], d_left[0])
-    n_right = (d_right[1], -d_right[0])
-    if n_left[0] * d_right[0] + n_left[1] * d_right[1] < 0:
-        n_left, n_right = (-n_left[0], -n_left[1]), (-n_right[0], -n_right[1])
-    full = [list(f) for f in full]
-    for axis in range(2):
-        corners = [(a - o[0], b - o[1]) for a in full[0] for b in full[1]]
-        lo_shift = spans[axis][1] - full[axis][1]  # <= 0: keep the visible points inside
-        hi_shift = spans[axis][0] - full[axis][0]  # >= 0
-        # A face turned to the sensor is seen: the box never grows in front of it.
-        if spans[axis][0] - o[axis] >= 0:
-            lo_shift = max(lo_shift, spans[axis][0] - full[axis][0])
-        elif spans[axis][1] - o[axis] <= 0:
-            hi_shift = min(hi_shift, spans[axis][1] - full[axis][1])
-        shift = 0.0
-        for n in (n_left, n_right):
-            gap = min(c0 * n[0] + c1 * n[1] for c0, c1 in corners)
-            if gap < 0 and abs(n[axis]) > 1e-6:
-                shift += -gap / n[axis]
-        shift = min(max(shift, lo_shift), hi_shift)
-        full[axis] = [full[axis][0] + shift, full[axis][1] + shift]
-    return [tuple(f) for f in full]
+    size = (float(prior.width_m), float(prior.length_m), float(prior.height_m))
+    ground = math.nan if ground_offset is None else float(ground_offset)
+    rays = _NO_RAYS if side_rays is None else side_rays
+    return _box_fit(q, cos, sin, float(quantile), size, small, ground, basis, *rays)
 
 
 # heading_spread: headings HEADING_STEP_DEG apart whose L-shape criterion is within
@@ -209,6 +378,7 @@ HEADING_STEP_DEG = 2.0
 _SPREAD = np.radians(np.arange(0.0, 90.0, HEADING_STEP_DEG))
 # float32: micrometres at these ranges, and several times faster here
 _SPREAD_COS, _SPREAD_SIN = np.cos(_SPREAD).astype(np.float32), np.sin(_SPREAD).astype(np.float32)
+_SUPPORT = np.float32(HEADING_SUPPORT)  # the criterion's float32 sums are compared in float32
 
 
 def heading_spread(
@@ -231,25 +401,47 @@ def heading_spread(
         quantile: the rectangle spans the points between these quantiles (as the fit).
     Raises:
         DataError: ``points`` is not an (N, 3) finite array.
+        ConfigError: ``quantile`` is not in [0, 1].
     """
     points = as_points(points)
+    _check_quantile(quantile)
     n_all = points.shape[0]
     if prior.width_m < 1.0 or n_all < 3:
         return 0.0
-    picked = points[:: max(1, n_all // HEADING_MAX_POINTS)]
-    q0 = dot3(picked, basis[0]).astype(np.float32)
-    q1 = dot3(picked, basis[1]).astype(np.float32)
-    score = _closeness(q0, q1, _SPREAD_COS, _SPREAD_SIN)
-    supported = np.flatnonzero(score >= HEADING_SUPPORT * score.max())
-    best = int(np.flatnonzero(supported == int(np.argmax(score)))[0])
+    step = max(1, n_all // HEADING_MAX_POINTS)
+    q = float(quantile)
+    return float(_spread(points, basis, step, _SPREAD_COS, _SPREAD_SIN, _SUPPORT, q))
+
+
+@njit
+def _spread(points, basis, step, cos, sin, support, quantile):
+    """:func:`heading_spread` of every ``step``-th of the (N, 3) points (at least 3 picked),
+    over the headings (K,) of float32 ``cos``, ``sin``: the ground coordinates rounded to
+    float32 and float32 from there on, as numpy computes it."""
+    q = _ground_coords(points, basis, step, np.float32)
+    q0, q1 = q[0], q[1]  # contiguous rows
+    n = q0.shape[0]
+    score = _closeness(q0, q1, cos, sin)
+    best = np.argmax(score)
+    bar = support * score[best]
     # The rectangle spanned by the points (between their quantiles) at each supported heading,
     # and the range to its nearest point.
-    cos, sin = _SPREAD_COS[supported][:, None], _SPREAD_SIN[supported][:, None]
-    n = q0.size
     k = int(quantile * (n - 1)) if n >= 20 else 0
-    gaps = []
-    for along in (cos * q0 + sin * q1, cos * q1 - sin * q0):
-        ends = np.sort(along, axis=1)[:, [k, n - 1 - k]]
-        gaps.append(np.maximum(np.maximum(ends[:, 0], 0.0), -ends[:, 1]))
-    distance = np.hypot(gaps[0], gaps[1])
-    return float(np.abs(distance - distance[best]).max())
+    zero = np.float32(0.0)
+    along0, along1 = np.empty_like(q0), np.empty_like(q0)
+    distance = np.empty_like(score)
+    for j in range(score.shape[0]):
+        if not score[j] >= bar:
+            continue
+        c, s = cos[j], sin[j]
+        for i in range(n):
+            along0[i] = c * q0[i] + s * q1[i]
+            along1[i] = c * q1[i] - s * q0[i]
+        lo0, hi0 = _ends(along0, k)
+        lo1, hi1 = _ends(along1, k)
+        distance[j] = np.hypot(_max(_max(lo0, zero), -hi0), _max(_max(lo1, zero), -hi1))
+    spread = zero
+    for j in range(score.shape[0]):
+        if score[j] >= bar:
+            spread = _max(spread, abs(distance[j] - distance[best]))
+    return spread

@@ -228,16 +228,51 @@ def range_split(ranges: np.ndarray, gap_m: float) -> np.ndarray:
 
 @njit
 def _range_split(ranges, gap_m):
-    order = np.argsort(ranges)
-    labels = np.empty(ranges.size, np.int64)
-    current = 0
-    for j in range(ranges.size):
-        if j > 0:
+    """:func:`range_split`'s labels without a sort (numba's sorts are ~10x slower than
+    numpy's): the values in buckets of ``BUCKET_SHARE * gap_m`` (two values in one bucket are
+    nearer than any cut), so the neighbours in sorted order that may be cut are the last of
+    one occupied bucket and the first of the next. Sorts when the buckets would
+    outnumber the values by far."""
+    n = ranges.size
+    labels = np.zeros(n, np.int64)
+    if n == 0:
+        return labels
+    lo, hi = ranges.min(), ranges.max()
+    width = BUCKET_SHARE * gap_m
+    n_buckets = int((hi - lo) / width) + 1
+    if n_buckets > 4 * n + 64 or not width > 0:
+        order = np.argsort(ranges)
+        current = 0
+        for j in range(1, n):
             r, previous = ranges[order[j]], ranges[order[j - 1]]
             if r - previous > max(gap_m, 0.03 * r):
                 current += 1
-        labels[order[j]] = current
+            labels[order[j]] = current
+        return labels
+    b_lo = np.full(n_buckets, np.inf)
+    b_hi = np.full(n_buckets, -np.inf)
+    bucket = np.empty(n, np.int64)
+    for j in range(n):
+        k = min(int((ranges[j] - lo) / width), n_buckets - 1)
+        bucket[j] = k
+        b_lo[k] = min(b_lo[k], ranges[j])
+        b_hi[k] = max(b_hi[k], ranges[j])
+    b_label = np.zeros(n_buckets, np.int64)
+    current, previous = 0, np.nan
+    for k in range(n_buckets):
+        if b_lo[k] > b_hi[k]:
+            continue  # empty
+        r = b_lo[k]
+        if previous == previous and r - previous > max(gap_m, 0.03 * r):
+            current += 1
+        b_label[k] = current
+        previous = b_hi[k]
+    for j in range(n):
+        labels[j] = b_label[bucket[j]]
     return labels
+
+
+BUCKET_SHARE = 0.9  # range_split's buckets: 0.9 of the gap (a margin over rounding)
 
 
 @njit

@@ -79,3 +79,28 @@ def test_a_second_box_on_the_same_object_shares_its_points_flagged(rng):
     assert first.note is None and set(first.index.tolist()) <= set(range(200))
     assert second.note == "shares points with an overlapping box"
     np.testing.assert_array_equal(second[0], first[0])
+
+
+def test_range_split_is_the_sorted_gaps_rule_on_random_ranges(rng):
+    """The bucketed split equals the rule on the sorted ranges (a cut where the next range is
+    more than max(gap, 3 %) beyond the previous), with duplicates, near-threshold gaps and
+    spans wide enough to take the sorting path."""
+
+    def by_sorting(ranges, gap_m):
+        order = np.argsort(ranges, kind="stable")
+        r = ranges[order]
+        cuts = (r[1:] - r[:-1]) > np.maximum(gap_m, 0.03 * r[1:])
+        labels = np.empty(r.size, np.int64)
+        labels[order] = np.concatenate([[0], np.cumsum(cuts)])
+        return labels
+
+    for trial in range(300):
+        n = int(rng.integers(1, 400))
+        centres = rng.uniform(1.0, 80.0, int(rng.integers(1, 6)))
+        ranges = rng.choice(centres, n) + rng.normal(0.0, rng.uniform(0.01, 1.0), n)
+        ranges = np.abs(ranges)
+        if trial % 5 == 0:
+            ranges = np.round(ranges, 1)  # ties and gaps of exactly the threshold
+        if trial % 7 == 0:
+            ranges[0] = 1e4  # a span wider than the buckets allow: sorted
+        np.testing.assert_array_equal(range_split(ranges, 0.5), by_sorting(ranges, 0.5))

@@ -228,3 +228,38 @@ def pairwise_sum(a, ranges, sums):
 def numpy_sum(a):
     """:func:`pairwise_sum` of ``a`` (numpy's ``a.sum()``)."""
     return pairwise_sum(a, np.empty((64, 2), np.int64), np.empty(64, a.dtype))
+
+
+@njit
+def range_spread(points, q_lo, q_hi):
+    """``percentile_linear(r, q_hi) - percentile_linear(r, q_lo)`` of the ranges ``r`` of the
+    (K >= 1, 3) points (:func:`row_norms`), the same values, in one compiled call."""
+    r = np.empty(points.shape[0])
+    for i in range(r.size):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        r[i] = np.sqrt(x * x + y * y + z * z)
+    return _linear_percentile(r, q_hi) - _linear_percentile(r, q_lo)
+
+
+@njit
+def _linear_percentile(a, q):
+    """:func:`percentile_linear`'s float64 branch, compiled (the same operations)."""
+    n = a.size
+    virtual = (n - 1) * (q / 100)
+    if virtual >= n - 1:
+        lo = hi = n - 1
+        gamma = virtual + 1
+    elif virtual < 0:
+        lo = hi = 0
+        gamma = virtual
+    else:
+        lo = int(np.floor(virtual))
+        hi = lo + 1
+        gamma = virtual - lo
+    part = np.partition(a, lo)
+    below = part[lo]
+    above = part[lo + 1 :].min() if hi != lo else below
+    diff = above - below
+    if gamma >= 0.5:
+        return above - diff * (1 - gamma)
+    return below + diff * gamma

@@ -36,7 +36,7 @@ from lidarcam.fusion.arrays import (
     column_median,
     covered_share,
     in_box_indices,
-    percentile_linear,
+    range_spread,
     reference_points,
     row_norms,
     take_rows,
@@ -49,7 +49,7 @@ from lidarcam.fusion.ground import fit_ground_plane, ground_mask
 from lidarcam.fusion.priors import class_prior, max_extent_m
 from lidarcam.fusion.selection import Selection, assign_clusters, box_frustum
 from lidarcam.fusion.settings import FusionSettings
-from lidarcam.fusion.shape import ground_basis, heading_spread, object_box
+from lidarcam.fusion.shape import ground_basis, heading_spread_valid, object_box
 from lidarcam.fusion.uncertainty import ObjectDiagnostics, object_sigmas, sigma_reasons
 from lidarcam.geometry import as_points, check_transform, transform_points
 from lidarcam.limits import limits
@@ -350,10 +350,9 @@ def fuse_boxes(
             else:
                 in_box = candidates(box, 0.0)
                 r_box = row_norms(take_rows(P, in_box[inside(in_box, box, 0.0)]))
-            r_sel = row_norms(pts_obj)
-            spread = percentile_linear(r_sel, 90) - percentile_linear(r_sel, 10) if n > 2 else 0.0
+            spread = range_spread(pts_obj, 10.0, 90.0) if n > 2 else 0.0
             shared = bool(not selection.note and shared_points[sel].any())
-            heading = heading_spread(pts_obj, basis, prior, settings.near_quantile)
+            heading = heading_spread_valid(pts_obj, basis, prior, settings.near_quantile)
             diag = _diagnostics(
                 box, selection, distance, uv, r_box, camera, spread, shared, float(score), heading
             )

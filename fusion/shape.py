@@ -403,7 +403,14 @@ def heading_spread(
         DataError: ``points`` is not an (N, 3) finite array.
         ConfigError: ``quantile`` is not in [0, 1].
     """
-    points = as_points(points)
+    return heading_spread_valid(as_points(points), basis, prior, quantile)
+
+
+def heading_spread_valid(
+    points: np.ndarray, basis: np.ndarray, prior: ClassPrior, quantile: float = 0.02
+) -> float:
+    """:func:`heading_spread` of (N, 3) points already validated (finite: the fusion's own
+    points; no check, for the hot path)."""
     _check_quantile(quantile)
     n_all = points.shape[0]
     if prior.width_m < 1.0 or n_all < 3:

@@ -129,7 +129,7 @@ STAGES = {
     "frusta": ("box_frustum",),
     "assign": ("assign_clusters",),
     "border": ("extend_past_border", "beyond_border_points"),
-    "shape": ("object_box",),
+    "shape": ("object_box", "heading_spread_valid"),
     "sigma": ("object_sigmas",),
 }
 

@@ -31,3 +31,39 @@ def test_percentile_linear_is_numpys_percentile_bit_for_bit(rng):
     single = rng.normal(0, 1, 50).astype(np.float32)
     assert percentile_linear(single, 40) == float(np.percentile(single, 40))
     assert median(single) == float(np.median(single))
+
+
+def test_compiled_kernels_equal_the_plain_forms(rng):
+    """range_spread, column_median, xyz_rows, reference_points: the numbers of numpy."""
+    from lidarcam.fusion.arrays import (
+        NO_PLANE,
+        column_median,
+        range_spread,
+        reference_points,
+        xyz_rows,
+    )
+    from lidarcam.geometry import make_transform, rotation_from_rpy, transform_points
+
+    for n in [1, 2, 3, 7, 20, 257, 3000]:
+        points = rng.normal(0, 20, (n, 3))
+        if n % 2:
+            points = np.round(points, 1)  # ties
+        r = row_norms(points)
+        expected = percentile_linear(r, 90) - percentile_linear(r, 10)
+        assert range_spread(points, 10.0, 90.0) == expected, n
+        rows = rng.integers(0, n, max(1, n // 2))
+        assert column_median(points, rows, 2) == np.median(points[rows, 2]), n
+    cloud = rng.normal(0, 20, (400, 4)).astype(np.float32)
+    index = rng.integers(0, 400, 150)
+    np.testing.assert_array_equal(xyz_rows(cloud, index), cloud[index, :3])
+    T = make_transform(rotation_from_rpy(0.1, -0.2, 0.3), [0.5, -1.0, 2.0])
+    origin = np.array([0.1, 0.2, 0.3])
+    kept, P, centred = reference_points(cloud, index, T, origin, NO_PLANE, 0.0)
+    np.testing.assert_array_equal(kept, np.arange(index.size))
+    np.testing.assert_array_equal(P, transform_points(T, cloud[index, :3]))
+    np.testing.assert_array_equal(centred, P - origin)
+    plane = np.array([0.0, 0.0, 1.0, 1.5])  # ground: z + 1.5 < 0.2
+    kept, P, _ = reference_points(cloud, index, T, origin, plane, 0.2)
+    above = np.flatnonzero(cloud[index, 2].astype(np.float64) + 1.5 >= 0.2)
+    np.testing.assert_array_equal(kept, above)
+    np.testing.assert_array_equal(P, transform_points(T, cloud[index[above], :3]))

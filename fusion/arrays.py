@@ -263,3 +263,40 @@ def _linear_percentile(a, q):
     if gamma >= 0.5:
         return above - diff * (1 - gamma)
     return below + diff * gamma
+
+
+@njit
+def in_any_box(u, v, boxes):
+    """The indices (increasing) of the pixels with ``x1 <= u < x2``, ``y1 <= v <= y2`` for
+    at least one of the (B, 4) ``boxes`` (x1, y1, x2, y2)."""
+    idx = np.empty(u.size, np.int64)
+    m = 0
+    for i in range(u.size):
+        for b in range(boxes.shape[0]):
+            if (
+                u[i] >= boxes[b, 0]
+                and u[i] < boxes[b, 2]
+                and v[i] >= boxes[b, 1]
+                and v[i] <= boxes[b, 3]
+            ):
+                idx[m] = i
+                m += 1
+                break
+    return idx[:m].copy()
+
+
+@njit
+def box_candidates(by_u, u_by_u, v, box):
+    """The indices of the pixels in ``box`` (x1 <= u < x2, y1 <= v <= y2) among ``by_u``
+    (indices ordered by u, ties by index; ``u_by_u`` their u, increasing), in that order:
+    the range of u by binary search, then the rows."""
+    lo = np.searchsorted(u_by_u, box[0])
+    hi = np.searchsorted(u_by_u, box[2])
+    out = np.empty(max(hi - lo, 0), np.int64)
+    m = 0
+    for j in range(lo, hi):
+        i = by_u[j]
+        if v[i] >= box[1] and v[i] <= box[3]:
+            out[m] = i
+            m += 1
+    return out[:m].copy()

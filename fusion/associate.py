@@ -33,8 +33,10 @@ from lidarcam.camera import CameraModel
 from lidarcam.errors import ConfigError, DataError
 from lidarcam.fusion.arrays import (
     NO_PLANE,
+    box_candidates,
     column_median,
     covered_share,
+    in_any_box,
     in_box_indices,
     range_spread,
     reference_points,
@@ -241,12 +243,8 @@ def fuse_boxes(
         side_dirs = (camera.unproject(sides.reshape(-1, 2)) @ T_ref_cam[:3, :3].T).reshape(-1, 2, 3)
 
     def candidates(box, margin):
-        w, h = box[2] - box[0], box[3] - box[1]
-        x1, x2 = box[0] - margin * w, box[2] + margin * w
-        y1, y2 = box[1] - margin * h, box[3] + margin * h
-        # the points with x1 <= u < x2, y1 <= v <= y2, in the order of u (ties: of index);
-        # one scan per box is much cheaper than sorting every point by u
-        idx = in_box_indices(u_all, v_all, x1, y1, x2, y2)
+        # the points with x1 <= u < x2, y1 <= v <= y2, in the order of u (ties: of index)
+        idx = in_box_indices(u_all, v_all, *_enlarged(box, margin))
         u = np.take(u_all, idx)
         return ties_in_index_order(idx, u, np.argsort(u))  # numpy's quicksort: SIMD, not stable
 
@@ -268,14 +266,19 @@ def fuse_boxes(
             idx = candidates(box, 0.0)
             selections.append(Selection(idx[inside(idx, box, settings.shrink)]))
     else:
-        cand = [candidates(b, settings.margin) for b, _, _ in parsed]
+        # The candidates of every box, in the order of u (ties: of index): the points in any
+        # enlarged box sorted by u once, then each box's range of u and its rows.
+        enlarged = np.array(
+            [_enlarged(b, settings.margin) for b, _, _ in parsed], dtype=np.float64
+        ).reshape(-1, 4)
+        union = in_any_box(u_all, v_all, enlarged)  # increasing
+        u_union = np.take(u_all, union)
+        by_u = ties_in_index_order(union, u_union, np.argsort(u_union))
+        u_by_u = np.take(u_all, by_u)
+        cand = [box_candidates(by_u, u_by_u, v_all, e) for e in enlarged]
         # One clustering of the points in any box's frustum, with a range-adaptive voxel.
         labels = np.full(P.shape[0], -1, dtype=np.int64)
         if cand:
-            in_any = np.zeros(P.shape[0], dtype=bool)  # the sorted union of the candidates
-            for idx in cand:
-                in_any[idx] = True
-            union = np.flatnonzero(in_any)
             _, P_union, centred = reference_points(
                 fov_lidar, keep[union], T_ref_lidar, T_ref_cam[:3, 3], NO_PLANE, 0.0
             )
@@ -387,6 +390,12 @@ def fuse_boxes(
             )
         )
     return FusionResult(objects, proj, ground, plane)
+
+
+def _enlarged(box, margin: float) -> tuple[float, float, float, float]:
+    """A (x1, y1, x2, y2) box grown by ``margin`` of its width and height on each side."""
+    w, h = box[2] - box[0], box[3] - box[1]
+    return box[0] - margin * w, box[1] - margin * h, box[2] + margin * w, box[3] + margin * h
 
 
 def _past_border(cloud, uv, index, T_ref_lidar, T_ref_cam, plane, settings):

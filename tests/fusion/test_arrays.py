@@ -67,3 +67,22 @@ def test_compiled_kernels_equal_the_plain_forms(rng):
     above = np.flatnonzero(cloud[index, 2].astype(np.float64) + 1.5 >= 0.2)
     np.testing.assert_array_equal(kept, above)
     np.testing.assert_array_equal(P, transform_points(T, cloud[index[above], :3]))
+
+
+def test_box_candidates_from_the_union_sorted_once(rng):
+    """A box's candidates from the union of the boxes sorted by u once are the points in the
+    box in the stable order of u (whole pixels: many ties)."""
+    from lidarcam.fusion.arrays import box_candidates, in_any_box, ties_in_index_order
+
+    u = rng.integers(0, 300, 5000).astype(np.float64)
+    v = rng.uniform(0, 200, 5000)
+    boxes = np.array([[10.0, 20.0, 80.0, 90.0], [50.0, 0.0, 120.0, 60.0], [250.0, 150, 299, 199]])
+    union = in_any_box(u, v, boxes)
+    inside = [(u >= b[0]) & (u < b[2]) & (v >= b[1]) & (v <= b[3]) for b in boxes]
+    np.testing.assert_array_equal(union, np.flatnonzero(np.any(inside, axis=0)))
+    by_u = ties_in_index_order(union, u[union], np.argsort(u[union]))
+    for b, mask in zip(boxes, inside, strict=True):
+        idx = np.flatnonzero(mask)
+        expected = idx[np.argsort(u[idx], kind="stable")]
+        np.testing.assert_array_equal(box_candidates(by_u, u[by_u], v, b), expected)
+    assert in_any_box(u, v, np.zeros((0, 4))).size == 0

@@ -9,9 +9,9 @@ later process loads them (~0.4 s, on the first call that needs them).
 
 numba itself (~0.2 s to import, and it imports part of scipy) is imported on the first call
 of a kernel, not when a module defining one is imported: ``import lidarcam`` and
-``lidarcam --help`` stay light. At that first call every kernel of the module (and the
-kernels it imported by name) is replaced in the module's namespace by its numba dispatcher,
-so that kernels calling kernels compile as one.
+``lidarcam --help`` stay light. At that first call every kernel defined so far gets its
+numba dispatcher, bound in place of the kernel in the namespaces of lidarcam's modules, so
+that kernels calling kernels compile as one and calls go straight to numba.
 
 ``error_model="numpy"``: a division by zero gives inf/NaN as in numpy, never an exception.
 """
@@ -19,6 +19,7 @@ so that kernels calling kernels compile as one.
 from __future__ import annotations
 
 import functools
+import sys
 import threading
 
 __all__ = ["njit"]
@@ -33,30 +34,39 @@ class _Kernel:
         self._fn = fn
         self._dispatcher = None
         functools.update_wrapper(self, fn)
+        _KERNELS.append(self)
 
     def compiled(self):
-        """The numba dispatcher (created on the first call; every kernel of the module's
-        namespace is then bound to its dispatcher)."""
+        """The numba dispatcher (every kernel's is created at the first call of one)."""
         if self._dispatcher is None:
             with _LOCK:
                 if self._dispatcher is None:
-                    import numba
-
-                    self._dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy")(
-                        self._fn
-                    )
-                    _bind(self._fn.__globals__)
+                    _dispatch_all()
         return self._dispatcher
 
     def __call__(self, *args):
         return self.compiled()(*args)
 
 
-def _bind(namespace: dict) -> None:
-    """Replace every :class:`_Kernel` in a module's namespace by its dispatcher."""
-    for name, value in list(namespace.items()):
-        if isinstance(value, _Kernel):
-            namespace[name] = value.compiled()
+_KERNELS: list[_Kernel] = []
+
+
+def _dispatch_all() -> None:
+    """Give every kernel defined so far its numba dispatcher (compiled, or loaded from the
+    disk cache, at its own first call), and bind the dispatchers in place of the kernels in
+    the namespaces of lidarcam's modules (those defining them and those importing them: a
+    call then goes straight to numba, and a kernel calling a kernel compiles as one)."""
+    import numba
+
+    for kernel in _KERNELS:
+        if kernel._dispatcher is None:
+            kernel._dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy")(kernel._fn)
+    for name, module in list(sys.modules.items()):
+        if name == "lidarcam" or name.startswith("lidarcam."):
+            namespace = vars(module)
+            for key, value in list(namespace.items()):
+                if isinstance(value, _Kernel):
+                    namespace[key] = value._dispatcher
 
 
 def njit(fn):

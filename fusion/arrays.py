@@ -31,32 +31,13 @@ def row_norms(points: np.ndarray) -> np.ndarray:
 
 def percentile_linear(values: np.ndarray, q: float) -> float:
     """``np.percentile(values, q)`` (default linear method) of a non-empty 1-D float64 array
-    of finite values, ``q`` in [0, 100]: the same value, by one ``np.partition``.
+    of finite values, ``q`` in [0, 100]: the same value, by one selection (compiled).
 
     Other dtypes go to ``np.percentile`` itself (its promotion rules differ per dtype)."""
     a = np.asarray(values)
     if a.dtype != np.float64 or a.ndim != 1 or a.size == 0:
         return float(np.percentile(a, q))
-    n = a.size
-    quantile = q / 100
-    virtual = (n - 1) * quantile  # numpy's virtual index of the linear method
-    if virtual >= n - 1:
-        lo = hi = n - 1
-        gamma = virtual + 1  # numpy takes the last element twice: weight irrelevant
-    elif virtual < 0:
-        lo = hi = 0
-        gamma = virtual
-    else:
-        lo = int(np.floor(virtual))
-        hi = lo + 1
-        gamma = virtual - lo
-    part = np.partition(a, lo)
-    below = part[lo]
-    above = part[lo + 1 :].min() if hi != lo else below
-    diff = above - below
-    if gamma >= 0.5:
-        return float(above - diff * (1 - gamma))
-    return float(below + diff * gamma)
+    return float(_linear_percentile(np.ascontiguousarray(a), float(q)))
 
 
 def median(values: np.ndarray) -> float:
@@ -173,10 +154,10 @@ def column_median(points, rows, column):
     for j in range(rows.size):
         values[j] = points[rows[j], column]
     k = values.size // 2
-    part = np.partition(values, k)
+    middle = select_kth(values, k, 0, values.size - 1)
     if values.size % 2:
-        return part[k]
-    return (part[:k].max() + part[k]) / 2.0
+        return middle
+    return (values[:k].max() + middle) / 2.0
 
 
 @njit
@@ -243,12 +224,13 @@ def range_spread(points, q_lo, q_hi):
 
 @njit
 def _linear_percentile(a, q):
-    """:func:`percentile_linear`'s float64 branch, compiled (the same operations)."""
+    """:func:`percentile_linear` of a float64 array: numpy's linear method, the lower
+    neighbour by selection, the upper one the smallest above it."""
     n = a.size
-    virtual = (n - 1) * (q / 100)
+    virtual = (n - 1) * (q / 100)  # numpy's virtual index of the linear method
     if virtual >= n - 1:
         lo = hi = n - 1
-        gamma = virtual + 1
+        gamma = virtual + 1  # numpy takes the last element twice: weight irrelevant
     elif virtual < 0:
         lo = hi = 0
         gamma = virtual
@@ -256,8 +238,8 @@ def _linear_percentile(a, q):
         lo = int(np.floor(virtual))
         hi = lo + 1
         gamma = virtual - lo
-    part = np.partition(a, lo)
-    below = part[lo]
+    part = a.copy()
+    below = select_kth(part, lo, 0, n - 1)
     above = part[lo + 1 :].min() if hi != lo else below
     diff = above - below
     if gamma >= 0.5:
@@ -300,3 +282,36 @@ def box_candidates(by_u, u_by_u, v, box):
             out[m] = i
             m += 1
     return out[:m].copy()
+
+
+@njit
+def select_kth(a, k, lo, hi):
+    """Rearrange ``a[lo:hi + 1]`` (k in it, no NaN) so that ``a[k]`` is its (k - lo)-th
+    smallest, none larger before it, none smaller after it (Hoare's selection, median of
+    three); returns ``a[k]``."""
+    while hi > lo:
+        mid = (lo + hi) // 2
+        if a[mid] < a[lo]:
+            a[mid], a[lo] = a[lo], a[mid]
+        if a[hi] < a[lo]:
+            a[hi], a[lo] = a[lo], a[hi]
+        if a[hi] < a[mid]:
+            a[hi], a[mid] = a[mid], a[hi]
+        pivot = a[mid]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return a[k]

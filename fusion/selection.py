@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lidarcam.fusion.arrays import select_kth
 from lidarcam.fusion.priors import class_prior, max_extent_m
 from lidarcam.fusion.settings import FusionSettings
 from lidarcam.jit import njit
@@ -441,7 +442,7 @@ def _choose(
 @njit
 def _kth(values, k):
     """The k-th smallest of ``values`` (0-based): ``np.partition(values, k)[k]``."""
-    return np.partition(values, k)[k]
+    return select_kth(values.copy(), k, 0, values.size - 1)
 
 
 @njit

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from lidarcam.errors import ConfigError
-from lidarcam.fusion.arrays import numpy_sum, pairwise_sum
+from lidarcam.fusion.arrays import numpy_sum, pairwise_sum, select_kth
 from lidarcam.fusion.priors import ClassPrior
 from lidarcam.geometry import as_points
 from lidarcam.jit import njit
@@ -121,65 +121,32 @@ _NO_RAYS = (np.empty(0),) * 3
 
 
 @njit
-def _order_stat(a, k, lo, hi):
-    """Rearrange ``a[lo:hi + 1]`` (k in it, no NaN) so that ``a[k]`` is its (k - lo)-th
-    smallest, none larger before it, none smaller after it (Hoare's selection, median of
-    three); returns ``a[k]``."""
-    while hi > lo:
-        mid = (lo + hi) // 2
-        if a[mid] < a[lo]:
-            a[mid], a[lo] = a[lo], a[mid]
-        if a[hi] < a[lo]:
-            a[hi], a[lo] = a[lo], a[hi]
-        if a[hi] < a[mid]:
-            a[hi], a[mid] = a[mid], a[hi]
-        pivot = a[mid]
-        i, j = lo, hi
-        while i <= j:
-            while a[i] < pivot:
-                i += 1
-            while a[j] > pivot:
-                j -= 1
-            if i <= j:
-                a[i], a[j] = a[j], a[i]
-                i += 1
-                j -= 1
-        if k <= j:
-            hi = j
-        elif k >= i:
-            lo = i
-        else:
-            break
-    return a[k]
-
-
-@njit
 def _ends(a, k):
     """(k-th smallest, k-th largest) of the (N,) array ``a`` (N > k, no NaN): exact order
     statistics (``np.partition``'s numbers); ``a`` is reordered."""
     n = a.shape[0]
     if n < 512 or 8 * (k + 1) > n:
-        low = _order_stat(a, k, 0, n - 1)
+        low = select_kth(a, k, 0, n - 1)
         if n - 1 - k > k:
-            return low, _order_stat(a, n - 1 - k, k + 1, n - 1)
-        return low, _order_stat(a, n - 1 - k, 0, k)
+            return low, select_kth(a, n - 1 - k, k + 1, n - 1)
+        return low, select_kth(a, n - 1 - k, 0, k)
     # Few at each end: when at least k + 1 values are <= t, the k + 1 smallest are among
     # them; t from a sample of 128, so that a few times k + 1 are (else: the whole array).
     sample = a[:: n // 128].copy()
     m = sample.shape[0]
     expect = m * (k + 1) / n
     r = min(m - 1, int(expect + 3.0 * np.sqrt(expect) + 2.0))
-    t_lo, t_hi = _order_stat(sample, r, 0, m - 1), _order_stat(sample, m - 1 - r, 0, m - 1)
+    t_lo, t_hi = select_kth(sample, r, 0, m - 1), select_kth(sample, m - 1 - r, 0, m - 1)
     low, high = np.empty_like(a), np.empty_like(a)
     n_lo = n_hi = 0
     for i in range(n):  # no branch: every value is written, the count moves when it is in
         low[n_lo], high[n_hi] = a[i], a[i]
         n_lo += a[i] <= t_lo
         n_hi += a[i] >= t_hi
-    lo = _order_stat(low, k, 0, n_lo - 1) if n_lo > k else _order_stat(a, k, 0, n - 1)
+    lo = select_kth(low, k, 0, n_lo - 1) if n_lo > k else select_kth(a, k, 0, n - 1)
     if n_hi > k:
-        return lo, _order_stat(high, n_hi - 1 - k, 0, n_hi - 1)
-    return lo, _order_stat(a, n - 1 - k, 0, n - 1)
+        return lo, select_kth(high, n_hi - 1 - k, 0, n_hi - 1)
+    return lo, select_kth(a, n - 1 - k, 0, n - 1)
 
 
 # Python's max(a, b) and min(a, b): the first unless the second is larger (smaller)

@@ -31,13 +31,17 @@ def row_norms(points: np.ndarray) -> np.ndarray:
 
 def percentile_linear(values: np.ndarray, q: float) -> float:
     """``np.percentile(values, q)`` (default linear method) of a non-empty 1-D float64 array
-    of finite values, ``q`` in [0, 100]: the same value, by one selection (compiled).
+    of finite values, ``q`` in [0, 100]: the same value, by one ``np.partition``.
 
     Other dtypes go to ``np.percentile`` itself (its promotion rules differ per dtype)."""
     a = np.asarray(values)
     if a.dtype != np.float64 or a.ndim != 1 or a.size == 0:
         return float(np.percentile(a, q))
-    return float(_linear_percentile(np.ascontiguousarray(a), float(q)))
+    lo, hi, gamma = _linear_index(a.size, float(q))
+    part = np.partition(a, lo)  # numpy's introselect: faster than ours on large arrays
+    below = part[lo]
+    above = part[lo + 1 :].min() if hi != lo else below
+    return float(_linear_value(below, above, gamma))
 
 
 def median(values: np.ndarray) -> float:
@@ -224,23 +228,30 @@ def range_spread(points, q_lo, q_hi):
 
 @njit
 def _linear_percentile(a, q):
-    """:func:`percentile_linear` of a float64 array: numpy's linear method, the lower
-    neighbour by selection, the upper one the smallest above it."""
-    n = a.size
+    """:func:`percentile_linear` of a float64 array, compiled: the lower neighbour by
+    selection, the upper one the smallest above it."""
+    lo, hi, gamma = _linear_index(a.size, q)
+    part = a.copy()
+    below = select_kth(part, lo, 0, a.size - 1)
+    above = part[lo + 1 :].min() if hi != lo else below
+    return _linear_value(below, above, gamma)
+
+
+@njit
+def _linear_index(n, q):
+    """(lo, hi, gamma): the neighbours and weight of numpy's linear percentile ``q`` of n."""
     virtual = (n - 1) * (q / 100)  # numpy's virtual index of the linear method
     if virtual >= n - 1:
-        lo = hi = n - 1
-        gamma = virtual + 1  # numpy takes the last element twice: weight irrelevant
-    elif virtual < 0:
-        lo = hi = 0
-        gamma = virtual
-    else:
-        lo = int(np.floor(virtual))
-        hi = lo + 1
-        gamma = virtual - lo
-    part = a.copy()
-    below = select_kth(part, lo, 0, n - 1)
-    above = part[lo + 1 :].min() if hi != lo else below
+        return n - 1, n - 1, virtual + 1  # numpy takes the last element twice
+    if virtual < 0:
+        return 0, 0, virtual
+    lo = int(np.floor(virtual))
+    return lo, lo + 1, virtual - lo
+
+
+@njit
+def _linear_value(below, above, gamma):
+    """numpy's interpolation between the neighbours ``below``, ``above`` (its two forms)."""
     diff = above - below
     if gamma >= 0.5:
         return above - diff * (1 - gamma)

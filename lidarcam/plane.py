@@ -14,6 +14,7 @@ import numpy as np
 
 from lidarcam.errors import ConfigError
 from lidarcam.geometry import dot3
+from lidarcam.jit import njit
 
 TILT_FALLBACKS = ("keep", "through_inliers")
 
@@ -133,16 +134,16 @@ def fit_plane_ransac(
         return None
     scored_all = max_eval_points is None or n <= max_eval_points
     scored = points if scored_all else points[rng.integers(0, n, max_eval_points)]
-    # (M, K) distances; a product by a contiguous (3, K) copy: ~15x faster than the einsum
+    # (M, K) n . p; a product by a contiguous (3, K) copy: ~15x faster than the einsum
     # (or a product by the transposed view) on this numpy
-    dist = np.abs(scored @ np.ascontiguousarray(normals.T) - d)
-    counts = (dist < threshold_m).sum(axis=0)
+    products = scored @ np.ascontiguousarray(normals.T)
+    counts = _inlier_counts(products, d, threshold_m)  # of |products - d| < threshold_m
     best = int(np.argmax(counts))
     if counts[best] < min_hypothesis_inliers:
         return None
     normal, d_best = normals[best], float(d[best])
     if scored_all:
-        inliers = dist[:, best] < threshold_m
+        inliers = np.abs(products[:, best] - d[best]) < threshold_m
     else:
         inliers = _inliers(points, normal, d_best, threshold_m)
     tilt_axis = axis if axis is not None and max_tilt_deg < 90.0 else None
@@ -155,6 +156,20 @@ def fit_plane_ransac(
         max_tilt_deg,
         tilt_fallback,
     )
+
+
+@njit
+def _inlier_counts(products, d, threshold):
+    """(K,) int64: per column k of the (M, K) ``products`` (points . normals), the points
+    with ``|products[:, k] - d[k]| < threshold`` (the same operations as numpy's, in one
+    pass instead of four)."""
+    m, k = products.shape
+    counts = np.zeros(k, np.int64)
+    for i in range(m):
+        for j in range(k):
+            if abs(products[i, j] - d[j]) < threshold:
+                counts[j] += 1
+    return counts
 
 
 def _inliers(points: np.ndarray, normal: np.ndarray, d: float, threshold_m: float) -> np.ndarray:

@@ -126,6 +126,42 @@ def reference_points(cloud, rows, T, origin, plane, clearance):
 
 
 @njit
+def reference_points_into(P, at, cloud, rows, T, origin):
+    """:func:`reference_points` of ``cloud[rows]`` (no ground test) written into the rows
+    ``at`` of ``P`` ((N, 3) float64); returns the (K, 3) points minus ``origin``."""
+    centred = np.empty((rows.size, 3))
+    for j in range(rows.size):
+        i = rows[j]
+        x, y, z = np.float64(cloud[i, 0]), np.float64(cloud[i, 1]), np.float64(cloud[i, 2])
+        for c in range(3):
+            value = x * T[c, 0] + y * T[c, 1] + z * T[c, 2] + T[c, 3]
+            P[at[j], c] = value
+            centred[j, c] = value - origin[c]
+    return centred
+
+
+@njit
+def count_below(values, mask, limit):
+    """``np.count_nonzero(values[mask] < limit)`` (``mask`` (N,) bool), in one pass."""
+    n = 0
+    for i in range(values.size):
+        if mask[i] and values[i] < limit:
+            n += 1
+    return n
+
+
+@njit
+def pixel_extent_area(uv, rows):
+    """Area (pixels^2) of the bounding rectangle of the pixels ``uv[rows]`` (K >= 1)."""
+    u_lo = u_hi = uv[rows[0], 0]
+    v_lo = v_hi = uv[rows[0], 1]
+    for i in rows:
+        u_lo, u_hi = min(u_lo, uv[i, 0]), max(u_hi, uv[i, 0])
+        v_lo, v_hi = min(v_lo, uv[i, 1]), max(v_hi, uv[i, 1])
+    return (u_hi - u_lo) * (v_hi - v_lo)
+
+
+@njit
 def covered_share(k, boxes, rank):
     x1, y1, x2, y2 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
     near = np.zeros(boxes.shape[0], np.bool_)

@@ -35,11 +35,14 @@ from lidarcam.fusion.arrays import (
     NO_PLANE,
     box_candidates,
     column_median,
+    count_below,
     covered_share,
     in_any_box,
     in_box_indices,
+    pixel_extent_area,
     range_spread,
     reference_points,
+    reference_points_into,
     row_norms,
     take_rows,
     ties_in_index_order,
@@ -279,10 +282,9 @@ def fuse_boxes(
         # One clustering of the points in any box's frustum, with a range-adaptive voxel.
         labels = np.full(P.shape[0], -1, dtype=np.int64)
         if cand:
-            _, P_union, centred = reference_points(
-                fov_lidar, keep[union], T_ref_lidar, T_ref_cam[:3, 3], NO_PLANE, 0.0
+            centred = reference_points_into(
+                P, union, fov_lidar, keep[union], T_ref_lidar, T_ref_cam[:3, 3]
             )
-            P[union] = P_union
             labels[union] = range_adaptive_clusters(
                 centred,
                 settings.voxel_m,
@@ -348,16 +350,18 @@ def fuse_boxes(
                 None if cut else (T_ref_cam[:3, 3], side_dirs[k, 0], side_dirs[k, 1]),
             )
             center = center.tolist()
-            if frusta[k] is not None:  # the ranges of the points in the box, for occluders
-                r_box = frusta[k][3][frusta[k][1]]
+            # the points in the box nearer than the object by 0.5 m+ (occluders)
+            if frusta[k] is not None:
+                n_front = count_below(frusta[k][3], frusta[k][1], distance - 0.5)
             else:
                 in_box = candidates(box, 0.0)
                 r_box = row_norms(take_rows(P, in_box[inside(in_box, box, 0.0)]))
+                n_front = int(np.count_nonzero(r_box < distance - 0.5))
             spread = range_spread(pts_obj, 10.0, 90.0) if n > 2 else 0.0
             shared = bool(not selection.note and shared_points[sel].any())
             heading = heading_spread_valid(pts_obj, basis, prior, settings.near_quantile)
             diag = _diagnostics(
-                box, selection, distance, uv, r_box, camera, spread, shared, float(score), heading
+                box, selection, distance, uv, n_front, camera, spread, shared, float(score), heading
             )
             sigma_d, sigma_c, terms = object_sigmas(diag, prior)
         else:
@@ -436,22 +440,17 @@ def _clipped(box, camera: CameraModel) -> tuple[float, float, float, float]:
     )
 
 
-def _diagnostics(box, selection, distance, uv, r_box, camera, spread, shared, box_score, heading):
-    """What the frame says about one object's estimate (:class:`ObjectDiagnostics`); ``r_box``
-    are the ranges of the (non-ground) points in its box; ``spread``, ``shared``,
-    ``box_score``, ``heading``: its fields of those names (``heading_spread_m``)."""
+def _diagnostics(box, selection, distance, uv, n_front, camera, spread, shared, box_score, heading):
+    """What the frame says about one object's estimate (:class:`ObjectDiagnostics`);
+    ``n_front``: the (non-ground) points in its box nearer than it by 0.5 m or more;
+    ``spread``, ``shared``, ``box_score``, ``heading``: its fields of those names
+    (``heading_spread_m``)."""
     sel = selection.index
     n = int(sel.size)
     f = math.sqrt(camera.K[0, 0] * camera.K[1, 1])
     box_w, box_h = box[2] - box[0], box[3] - box[1]
-    if n > 2:
-        suv = take_rows(uv, sel)
-        su, sv = suv[:, 0], suv[:, 1]
-        area_px = max(float((su.max() - su.min()) * (sv.max() - sv.min())), 1.0)
-    else:
-        area_px = box_w * box_h
+    area_px = max(float(pixel_extent_area(uv, sel)), 1.0) if n > 2 else box_w * box_h
     spacing_rad = math.sqrt(area_px / max(n, 1)) / f
-    n_front = int(np.count_nonzero(r_box < distance - 0.5))
     front_share = n_front / (n_front + max(n, 1))
     edge = 2.0
     border = bool(

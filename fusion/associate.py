@@ -180,7 +180,7 @@ def fuse_boxes(
     Returns:
         One ``ObjectEstimate`` per box, in the order given, plus the projection.
     """
-    cloud = as_points(points_lidar, "points_lidar")
+    cloud = as_points(points_lidar, "points_lidar", check_finite=False)  # by the projection
     if settings.method not in ("cluster", "shrink"):
         raise ConfigError(f"fusion method must be 'cluster' or 'shrink', got {settings.method!r}")
     if not settings.margin >= 0.0:  # the enlarged frusta must hold the boxes
@@ -215,7 +215,9 @@ def fuse_boxes(
     rows = None
     if settings.method == "cluster" and cut_rows:
         rows = (min(r[0] for r in cut_rows), max(r[1] for r in cut_rows))
-    proj, beyond_uv, beyond_index = project_with_beyond(cloud, T_cam_lidar, camera, 0.1, rows)
+    proj, beyond_uv, beyond_index = project_with_beyond(
+        cloud, T_cam_lidar, camera, 0.1, rows, "points_lidar"
+    )
     fov_lidar = xyz_rows(cloud, proj.index)
     plane = fit_ground_plane(fov_lidar, settings.ground) if settings.remove_ground else None
     ground = ground_mask(fov_lidar, plane, settings.ground.clearance_m)

@@ -11,11 +11,15 @@ import numpy as np
 from lidarcam.errors import DataError
 
 
-def as_points(points: np.ndarray, name: str = "points", min_cols: int = 3) -> np.ndarray:
+def as_points(
+    points: np.ndarray, name: str = "points", min_cols: int = 3, check_finite: bool = True
+) -> np.ndarray:
     """Validate an (N, >=3) finite array of points.
 
     float32 input stays float32 (KITTI sweeps are stored so; projecting them in float32 is
     exact to micrometres and twice as fast); anything else becomes float64.
+    ``check_finite=False``: the shape and type only (a caller whose own pass over the points
+    checks them, e.g. :func:`lidarcam.projection.project_with_beyond`).
     """
     arr = np.asarray(points)
     if arr.dtype != np.float32:
@@ -27,7 +31,8 @@ def as_points(points: np.ndarray, name: str = "points", min_cols: int = 3) -> np
     # finite look at x, y, z alone.
     flat = arr.reshape(-1) if arr.flags.c_contiguous else None
     if (
-        arr.size
+        check_finite
+        and arr.size
         and not (flat is not None and _finite_dot(flat))
         and not (np.isfinite(arr[:, :3]).all())
     ):

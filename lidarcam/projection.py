@@ -79,22 +79,35 @@ def project_with_beyond(
     camera: CameraModel,
     min_depth_m: float,
     rows: tuple[float, float],
+    finite_name: str | None = None,
 ) -> tuple[Projection, np.ndarray, np.ndarray]:
     """:func:`project_valid`, plus, from the same pass, the points in front of a
     distortion-free pinhole camera that project left or right of the image within ``rows``
     ((v_min, v_max) pixels, clipped to the image).
+
+    ``finite_name``: the points' x, y, z are checked finite here (in the pinhole camera's
+    pass, at no extra pass over the cloud), a DataError naming them so when not; None: they
+    were checked before (:func:`lidarcam.geometry.as_points`).
 
     Returns:
         (projection, uv (M, 2) float64 pixels, index (M,) int64 into ``pts``) — the last two
         with u and v as ``(K @ p) / z`` (a division by depth); empty for other camera models
         (their distortion is not defined past the image).
     """
-    return _project(pts, T_cam_lidar, camera, min_depth_m, rows)
+    if finite_name is not None and not (camera.model == "pinhole" and not camera.D.any()):
+        as_points(pts, finite_name)  # the other models' path has no pass of its own for it
+    projection, beyond_uv, beyond_index, n_bad = _project(
+        pts, T_cam_lidar, camera, min_depth_m, rows
+    )
+    if finite_name is not None and n_bad:
+        raise DataError(f"{finite_name}: {n_bad} points have NaN/inf coordinates")
+    return projection, beyond_uv, beyond_index
 
 
 def _project(pts, T_cam_lidar, camera, min_depth_m, rows):
-    """(Projection, beyond uv, beyond index) of :func:`project_with_beyond`; ``rows`` None:
-    no beyond-border points (empty arrays)."""
+    """(Projection, beyond uv, beyond index, number of points whose x, y, z are not all
+    finite: counted by the pinhole pass, 0 otherwise) of :func:`project_with_beyond`;
+    ``rows`` None: no beyond-border points (empty arrays)."""
     T_cam_lidar = T_cam_lidar.astype(pts.dtype)  # float32 sweeps stay float32
     if camera.model == "pinhole" and not camera.D.any():
         return _project_pinhole(pts, T_cam_lidar, camera, min_depth_m, rows)
@@ -118,7 +131,7 @@ def _project(pts, T_cam_lidar, camera, min_depth_m, rows):
         index.astype(np.int64),
         np.take(points_cam, ok, axis=0).astype(np.float64),
     )
-    return projection, np.zeros((0, 2)), np.zeros(0, np.int64)
+    return projection, np.zeros((0, 2)), np.zeros(0, np.int64), 0
 
 
 def _project_pinhole(pts, T_cam_lidar, camera, min_depth_m, rows):
@@ -129,7 +142,7 @@ def _project_pinhole(pts, T_cam_lidar, camera, min_depth_m, rows):
     M = np.ascontiguousarray(K @ T_cam_lidar[:3])
     v_lo, v_hi = (1.0, 0.0) if rows is None else (max(rows[0], 0.0), min(rows[1], camera.height))
     Kd = camera.K
-    ok, uv, z, points_cam, beyond_index, beyond_uv = _pinhole_pass(
+    ok, uv, z, points_cam, beyond_index, beyond_uv, n_bad = _pinhole_pass(
         pts,
         M,
         pts.dtype.type(min_depth_m),
@@ -140,7 +153,7 @@ def _project_pinhole(pts, T_cam_lidar, camera, min_depth_m, rows):
         np.array([Kd[0, 0], Kd[0, 1], Kd[0, 2], Kd[1, 1], Kd[1, 2]]),
     )
     projection = Projection(uv, z, ok, points_cam)
-    return projection, beyond_uv, beyond_index
+    return projection, beyond_uv, beyond_index, n_bad
 
 
 @njit
@@ -151,13 +164,17 @@ def _pinhole_pass(pts, M, min_depth, width, height, v_lo, v_hi, k):
     pass fills the outputs, sized by the first (no cloud-sized buffers to fault in).
 
     Returns (index (M,) int64, uv (M, 2), z (M,), camera-frame points (M, 3) as ``K^-1 [u,
-    v, 1] z``, beyond index (B,) int64, beyond uv (B, 2)), float64."""
+    v, 1] z``, beyond index (B,) int64, beyond uv (B, 2), float64; the number of points
+    whose x, y, z are not all finite, skipped)."""
     n = pts.shape[0]
     one = pts.dtype.type(1.0)
     where = np.zeros(n, np.uint8)  # 1: in the image, 2: past a side border
-    m, nb = 0, 0
+    m, nb, n_bad = 0, 0, 0
     for i in range(n):
         x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            n_bad += 1
+            continue
         zc = x * M[2, 0] + y * M[2, 1] + z * M[2, 2] + M[2, 3]
         if not zc > min_depth:
             continue
@@ -203,7 +220,7 @@ def _pinhole_pass(pts, M, min_depth, width, height, v_lo, v_hi, k):
             b_uv[nb, 0], b_uv[nb, 1] = np.float64(uz / zc), np.float64(vz / zc)
             b_index[nb] = i
             nb += 1
-    return index, o_uv, o_z, o_pc, b_index, b_uv
+    return index, o_uv, o_z, o_pc, b_index, b_uv, n_bad
 
 
 def camera_from_projection_matrix(P: np.ndarray, width: int, height: int):

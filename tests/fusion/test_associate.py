@@ -134,6 +134,15 @@ def test_box_with_no_points_and_bad_boxes_get_a_reason_each(rng):
     assert car.distance_m == alone.distance_m and car.reliable
     with pytest.raises(DataError, match="NaN/inf"):
         fuse_boxes(np.full((5, 3), np.nan), [], CAMERA, T_CAM_LIDAR)
+    # one bad coordinate among good points (float32, an extra column that may be NaN), for the
+    # pinhole pass that checks them and for a distorted camera's path
+    cloud = np.hstack([points, np.full((len(points), 1), np.nan)]).astype(np.float32)
+    fuse_boxes(cloud, [good], CAMERA, T_CAM_LIDAR)  # NaN intensity: fine
+    cloud[7, 1] = np.inf
+    distorted = CameraModel.pinhole(CAMERA.K, 1280, 480, [0.1, 0.0, 0.0, 0.0, 0.0])
+    for camera in (CAMERA, distorted):
+        with pytest.raises(DataError, match=r"points_lidar: 1 points have NaN/inf coordinates"):
+            fuse_boxes(cloud, [good], camera, T_CAM_LIDAR)
 
 
 def test_cloud_behind_the_camera_and_all_boxes_empty(rng):

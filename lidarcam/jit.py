@@ -54,19 +54,22 @@ _KERNELS: list[_Kernel] = []
 def _dispatch_all() -> None:
     """Give every kernel defined so far its numba dispatcher (compiled, or loaded from the
     disk cache, at its own first call), and bind the dispatchers in place of the kernels in
-    the namespaces of lidarcam's modules (those defining them and those importing them: a
-    call then goes straight to numba, and a kernel calling a kernel compiles as one)."""
+    the namespaces of the modules defining them and of lidarcam's modules (those importing
+    them: a call then goes straight to numba, and a kernel calling a kernel compiles as
+    one)."""
     import numba
 
     for kernel in _KERNELS:
         if kernel._dispatcher is None:
             kernel._dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy")(kernel._fn)
+    namespaces = {id(k._fn.__globals__): k._fn.__globals__ for k in _KERNELS}
     for name, module in list(sys.modules.items()):
         if name == "lidarcam" or name.startswith("lidarcam."):
-            namespace = vars(module)
-            for key, value in list(namespace.items()):
-                if isinstance(value, _Kernel):
-                    namespace[key] = value._dispatcher
+            namespaces[id(vars(module))] = vars(module)
+    for namespace in namespaces.values():
+        for key, value in list(namespace.items()):
+            if isinstance(value, _Kernel):
+                namespace[key] = value._dispatcher
 
 
 def njit(fn):

@@ -4,7 +4,7 @@ The hot paths of fusion (one pass over a 120k-point sweep, the per-box work on a
 thousand points) are loops that numpy can only express as many small array operations, each
 a pass over memory and a Python call. Compiled, each is one pass. The machine code is cached
 on disk beside the module (``__pycache__``; numba falls back to a per-user cache when that
-is not writable): the first run on a machine compiles (~15 s for the fusion's kernels), a
+is not writable): the first run on a machine compiles (~25 s for the fusion's kernels), a
 later process loads them (~0.4 s, on the first call that needs them).
 
 numba itself (~0.2 s to import, and it imports part of scipy) is imported on the first call

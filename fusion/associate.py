@@ -354,7 +354,7 @@ def fuse_boxes(
             center = center.tolist()
             # the points in the box nearer than the object by 0.5 m+ (occluders)
             if frusta[k] is not None:
-                n_front = count_below(frusta[k][3], frusta[k][1], distance - 0.5)
+                n_front = count_below(frusta[k].ranges, frusta[k].in_box, distance - 0.5)
             else:
                 in_box = candidates(box, 0.0)
                 r_box = row_norms(take_rows(P, in_box[inside(in_box, box, 0.0)]))

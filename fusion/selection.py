@@ -50,7 +50,30 @@ class Selection(NamedTuple):
 
 
 EMPTY = Selection(np.zeros(0, np.int64))
-Frustum = tuple  # (idx, in_box, pts, ranges, labels, uv, by_label, stats, extent): box_frustum
+
+
+class Frustum(NamedTuple):
+    """The points of one box's enlarged frustum (:func:`box_frustum`), K of them.
+
+    Attributes:
+        idx: (K,) int64 their indices into P.
+        in_box: (K,) bool those in the (shrunk) box itself.
+        ranges: (K,) float64 their ranges from the reference frame's origin.
+        labels: (K,) int64 their cluster labels.
+        by_label: the positions of the points in the box ordered by label (then position).
+        stats: (K, 4) x, z, u, v per point, what :func:`choose_cluster` takes per cluster
+            (the frustum is scored again each time a nearer box takes points from it: what
+            does not depend on the free points is computed once).
+        extent: (4,) u_min, v_min, u_max, v_max of its pixels.
+    """
+
+    idx: np.ndarray
+    in_box: np.ndarray
+    ranges: np.ndarray
+    labels: np.ndarray
+    by_label: np.ndarray
+    stats: np.ndarray
+    extent: np.ndarray
 
 
 def box_frustum(
@@ -71,37 +94,29 @@ def box_frustum(
         labels: (N,) int64 cluster labels (-1 outside every frustum).
         settings: for ``shrink`` (the box shrunk by this fraction per side is "in the box").
     Returns:
-        ``(idx, in_box, pts, ranges, labels, uv, by_label, stats, extent)`` of the K points,
-        or None when none of them lies in the box itself; ``by_label`` are the positions of
-        the points in the box ordered by cluster label (then position), ``stats`` the (K, 4)
-        x, z, u, v per point that :func:`choose_cluster` takes per cluster (the frustum is
-        scored again each time a nearer box takes points from it: what does not depend on
-        the free points is computed once, here), ``extent`` the (u_min, v_min, u_max,
-        v_max) of its pixels.
+        The :class:`Frustum` of the K points, or None when none of them lies in the box
+        itself.
     """
     w, h = box[2] - box[0], box[3] - box[1]
     shrink = settings.shrink
     bounds = np.array(
         [box[0] + shrink * w, box[1] + shrink * h, box[2] - shrink * w, box[3] - shrink * h]
     )
-    frustum = _frustum_arrays(idx, P, uv, labels, bounds)
-    if frustum[-1].size == 0:  # by_label: no point in the box
+    in_box, ranges, lab, stats, extent, by_label = _frustum_arrays(idx, P, uv, labels, bounds)
+    if by_label.size == 0:  # no point in the box
         return None
-    in_box, pts, ranges, lab, fuv, stats, extent, by_label = frustum
-    return idx, in_box, pts, ranges, lab, fuv, by_label, stats, extent
+    return Frustum(idx, in_box, ranges, lab, by_label, stats, extent)
 
 
 @njit
 def _frustum_arrays(idx, P, uv, labels, bounds):
-    """The per-point arrays of :func:`box_frustum` in one pass: (in_box, pts, ranges,
-    labels, uv, stats, extent, by_label); ``bounds`` (4,) the (shrunk) box's u_lo, v_lo,
-    u_hi, v_hi (inclusive)."""
+    """The per-point arrays of :func:`box_frustum` in one pass: (in_box, ranges, labels,
+    stats, extent, by_label); ``bounds`` (4,) the (shrunk) box's u_lo, v_lo, u_hi, v_hi
+    (inclusive)."""
     k = idx.size
     in_box = np.empty(k, np.bool_)
-    pts = np.empty((k, 3))
     ranges = np.empty(k)
     lab = np.empty(k, np.int64)
-    fuv = np.empty((k, 2))
     stats = np.empty((k, 4))
     extent = np.array([np.inf, np.inf, -np.inf, -np.inf])
     n_in = 0
@@ -109,10 +124,8 @@ def _frustum_arrays(idx, P, uv, labels, bounds):
         i = idx[j]
         x, y, z = P[i, 0], P[i, 1], P[i, 2]
         u, v = uv[i, 0], uv[i, 1]
-        pts[j, 0], pts[j, 1], pts[j, 2] = x, y, z
         ranges[j] = np.sqrt(x * x + y * y + z * z)
         lab[j] = labels[i]
-        fuv[j, 0], fuv[j, 1] = u, v
         stats[j, 0], stats[j, 1], stats[j, 2], stats[j, 3] = x, z, u, v
         extent[0], extent[1] = min(extent[0], u), min(extent[1], v)
         extent[2], extent[3] = max(extent[2], u), max(extent[3], v)
@@ -121,7 +134,7 @@ def _frustum_arrays(idx, P, uv, labels, bounds):
         n_in += inside
     by_label = np.empty(n_in, np.int64)
     if n_in == 0:
-        return in_box, pts, ranges, lab, fuv, stats, extent, by_label
+        return in_box, ranges, lab, stats, extent, by_label
     low, high = lab.min(), lab.max()
     # a counting sort of the positions in the box by label: stable, linear
     start = np.zeros(high - low + 2, np.int64)
@@ -135,7 +148,7 @@ def _frustum_arrays(idx, P, uv, labels, bounds):
             c = lab[j] - low
             by_label[start[c]] = j
             start[c] += 1
-    return in_box, pts, ranges, lab, fuv, stats, extent, by_label
+    return in_box, ranges, lab, stats, extent, by_label
 
 
 def assign_clusters(
@@ -217,7 +230,7 @@ def _uv_extent(frustum: Frustum | None) -> tuple[float, float, float, float]:
     """(u_min, v_min, u_max, v_max) pixels of a frustum's points; NaN when there is none."""
     if frustum is None:
         return (np.nan,) * 4
-    return tuple(frustum[8].tolist())
+    return tuple(frustum.extent.tolist())
 
 
 def strict_depth_weight(selection: Selection, settings: FusionSettings) -> float:
@@ -249,7 +262,7 @@ def choose_cluster(
     empty = EMPTY
     if frustum is None:
         return empty
-    idx, _, _, ranges, labels, _, by_label, stats, _ = frustum
+    idx, _, ranges, labels, by_label, stats, _ = frustum
     prior = class_prior(label)
     box_h = box[3] - box[1]
     chosen, weight, score, log_ratio, ru_score, ru_range = _choose(

@@ -4,8 +4,9 @@ The hot paths of fusion (one pass over a 120k-point sweep, the per-box work on a
 thousand points) are loops that numpy can only express as many small array operations, each
 a pass over memory and a Python call. Compiled, each is one pass. The machine code is cached
 on disk beside the module (``__pycache__``; numba falls back to a per-user cache when that
-is not writable): the first run on a machine compiles (~25 s for the fusion's kernels), a
-later process loads them (~0.4 s, on the first call that needs them).
+is not writable, and with no writable folder at all each process compiles them): the first
+run on a machine compiles (~25 s for the fusion's kernels), a later process loads them
+(~0.4 s, on the first call that needs them).
 
 numba itself (~0.2 s to import, and it imports part of scipy) is imported on the first call
 of a kernel, not when a module defining one is imported: ``import lidarcam`` and
@@ -61,7 +62,12 @@ def _dispatch_all() -> None:
 
     for kernel in _KERNELS:
         if kernel._dispatcher is None:
-            kernel._dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy")(kernel._fn)
+            try:
+                kernel._dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy")(
+                    kernel._fn
+                )
+            except RuntimeError:  # no writable cache folder at all: compile in each process
+                kernel._dispatcher = numba.njit(nogil=True, error_model="numpy")(kernel._fn)
     namespaces = {id(k._fn.__globals__): k._fn.__globals__ for k in _KERNELS}
     for name, module in list(sys.modules.items()):
         if name == "lidarcam" or name.startswith("lidarcam."):

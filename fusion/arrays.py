@@ -44,19 +44,6 @@ def percentile_linear(values: np.ndarray, q: float) -> float:
     return float(_linear_value(below, above, gamma))
 
 
-def median(values: np.ndarray) -> float:
-    """``np.median(values)`` of a non-empty 1-D float64 array of finite values: the same
-    value (the middle one, or the mean of the two middle ones), by one partition."""
-    a = np.asarray(values)
-    if a.dtype != np.float64 or a.ndim != 1 or a.size == 0:
-        return float(np.median(a))
-    k = a.size // 2
-    part = np.partition(a, k)
-    if a.size % 2:
-        return float(part[k])
-    return float((part[:k].max() + part[k]) / 2.0)
-
-
 @njit
 def xyz_rows(cloud, index):
     """``cloud[index, :3]`` as a new contiguous (K, 3) array of the cloud's type."""
@@ -163,6 +150,10 @@ def pixel_extent_area(uv, rows):
 
 @njit
 def covered_share(k, boxes, rank):
+    """Share of box k's area covered by the union of the boxes settled as nearer (16x16
+    raster of its area: 16 points per axis from edge to edge). ``boxes`` (B, 4) are every
+    box's (x1, y1, x2, y2), ``rank`` their order nearest first; only the nearer boxes that
+    touch box k are tested."""
     x1, y1, x2, y2 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
     near = np.zeros(boxes.shape[0], np.bool_)
     any_near = False

@@ -370,7 +370,7 @@ def fuse_boxes(
             reasons.append("no LiDAR points on the object")
         if 0 < n < settings.min_points:
             reasons.append(f"only {n} points")
-        overlap = _overlap_by_nearer(k, box_array, rank)
+        overlap = covered_share(k, box_array, rank)
         if overlap > settings.max_overlap:
             reasons.append(f"{overlap:.0%} of the box covered by nearer objects")
         if n and selection.depth_weight < 0.05:
@@ -482,10 +482,3 @@ def _diagnostics(box, selection, distance, uv, n_front, camera, spread, shared, 
 
 def _median_depth(P: np.ndarray, sel: np.ndarray) -> float:
     return column_median(P, sel, 2) if sel.size else np.inf
-
-
-def _overlap_by_nearer(k: int, boxes: np.ndarray, rank: np.ndarray) -> float:
-    """Share of box k's area covered by the union of boxes settled as nearer (16x16 raster
-    of its area: 16 points per axis from edge to edge). ``boxes`` (B, 4) are every box's
-    (x1, y1, x2, y2), ``rank`` their order nearest first."""
-    return covered_share(k, boxes, rank)

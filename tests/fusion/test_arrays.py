@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lidarcam.fusion.arrays import median, percentile_linear, row_norms, take_rows
+from lidarcam.fusion.arrays import column_median, percentile_linear, row_norms, take_rows
 
 
 def test_take_rows_and_row_norms_equal_the_plain_forms(rng):
@@ -26,22 +26,16 @@ def test_percentile_linear_is_numpys_percentile_bit_for_bit(rng):
             values = np.round(values, 1)  # ties
         for q in (0, 2, 10, 40, 50, 90, 98, 100, 33.3):
             assert percentile_linear(values, q) == np.percentile(values, q), (n, q)
-        assert median(values) == np.median(values), n
+        everything = np.arange(n)
+        assert column_median(values[:, None], everything, 0) == np.median(values), n
     # other dtypes: numpy's own result (its promotion rules)
     single = rng.normal(0, 1, 50).astype(np.float32)
     assert percentile_linear(single, 40) == float(np.percentile(single, 40))
-    assert median(single) == float(np.median(single))
 
 
 def test_compiled_kernels_equal_the_plain_forms(rng):
     """range_spread, column_median, xyz_rows, reference_points: the numbers of numpy."""
-    from lidarcam.fusion.arrays import (
-        NO_PLANE,
-        column_median,
-        range_spread,
-        reference_points,
-        xyz_rows,
-    )
+    from lidarcam.fusion.arrays import NO_PLANE, range_spread, reference_points, xyz_rows
     from lidarcam.geometry import make_transform, rotation_from_rpy, transform_points
 
     for n in [1, 2, 3, 7, 20, 257, 3000]:

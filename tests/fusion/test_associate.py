@@ -267,7 +267,7 @@ def test_more_boxes_than_the_limit_is_one_clear_error(rng, monkeypatch):
 def test_overlap_by_nearer_only_rasterises_touching_boxes_same_share(rng):
     """The share covered by nearer boxes is the same as rasterising every nearer box
     (boxes that do not touch box k, even by an edge, cover none of its raster points)."""
-    from lidarcam.fusion.associate import _overlap_by_nearer
+    from lidarcam.fusion.arrays import covered_share
 
     grid = np.linspace(0.0, 1.0, 16)
 
@@ -284,7 +284,7 @@ def test_overlap_by_nearer_only_rasterises_touching_boxes_same_share(rng):
         in_y = (gy[None, :] >= nearer[:, 1:2]) & (gy[None, :] <= nearer[:, 3:4])
         covered = (in_y[:, :, None] & in_x[:, None, :]).any(axis=0)
         brute = float(covered.mean()) if len(nearer) else 0.0
-        assert _overlap_by_nearer(k, boxes, rank) == brute
+        assert covered_share(k, boxes, rank) == brute
 
 
 def test_box_candidates_are_in_the_stable_order_of_u(rng):
